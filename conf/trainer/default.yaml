@@ -1,0 +1,11 @@
+_target_: lightning.Trainer
+accelerator: cpu
+devices: 1
+max_epochs: ${algo.epochs}
+precision: 32-true  # bf16-mixed: see benchmarks/bench_train.py before changing the CPU default
+deterministic: false
+log_every_n_steps: 50
+num_sanity_val_steps: 0
+limit_val_batches: 0
+enable_progress_bar: true
+default_root_dir: ${paths.output_dir}

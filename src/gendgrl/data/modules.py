@@ -1,0 +1,155 @@
+"""DataModules: one abstraction over EpisodeStores that serves what an algorithm asks for.
+
+`batch_kind="transitions"` -> (s, a, r, s', done) minibatches (BC, BCQ, CQL, IQL);
+`batch_kind="windows"` -> context windows for BCT/DT (`gendgrl.data.windows`).
+A raw folder of episode files is converted to a store on first use; afterwards only the store is read.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+
+from gendgrl.data import store as store_lib
+
+
+class DatasetNotFoundError(FileNotFoundError):
+    pass
+
+
+def _has_files(directory: Path | None) -> bool:
+    return directory is not None and directory.is_dir() and any(directory.iterdir())
+
+
+def _synthetic_args(spec: dict[str, Any]) -> dict[str, Any]:
+    args = dict(spec)
+    levels = args.get("levels")
+    if isinstance(levels, dict):
+        args["levels"] = list(range(int(levels["start"]), int(levels["stop"])))
+    return args
+
+
+class _Epochs:
+    """Iterable handed to Lightning: reseeds the sampler from the trainer's epoch, so resumed runs see the
+    same data order, and optionally cuts a continuing stream into fixed-size epochs."""
+
+    def __init__(self, datamodule: OfflineDataModule, sampler: Any, steps_per_epoch: int | None):
+        self.datamodule = datamodule
+        self.sampler = sampler
+        self.steps_per_epoch = steps_per_epoch
+
+    def _epoch(self) -> int:
+        trainer = self.datamodule.trainer
+        return trainer.current_epoch if trainer is not None else 0
+
+    def __len__(self) -> int:
+        return self.steps_per_epoch or len(self.sampler)
+
+    def __iter__(self) -> Iterator[dict]:
+        epoch = self._epoch()
+        if not self.steps_per_epoch:
+            self.sampler.set_epoch(epoch)
+            return iter(self.sampler)
+
+        # A fixed number of batches per "epoch", drawn from passes reseeded by pass index.
+        def stream() -> Iterator[dict]:
+            start = epoch * self.steps_per_epoch
+            per_pass = len(self.sampler)
+            for pass_index in itertools.count(start // per_pass):
+                self.sampler.set_epoch(pass_index)
+                it = iter(self.sampler)
+                skip = start - pass_index * per_pass if pass_index == start // per_pass else 0
+                yield from itertools.islice(it, skip, None)
+
+        return itertools.islice(stream(), self.steps_per_epoch)
+
+
+class OfflineDataModule(L.LightningDataModule):
+    def __init__(
+        self,
+        name: str,
+        store_dir: str,
+        raw_dir: str | None = None,
+        batch_size: int = 256,
+        batch_kind: str = "transitions",
+        context_len: int | None = None,
+        selection: dict[str, Any] | None = None,
+        in_memory: bool = False,
+        steps_per_epoch: int | None = None,
+        seed: int = 0,
+        fetch_hint: str = "",
+        skip_bad: bool = False,
+        category: str = "",
+        synthetic: dict[str, Any] | None = None,
+    ):
+        super().__init__()
+        self.name = name
+        self.store_dir = Path(store_dir)
+        self.raw_dir = Path(raw_dir) if raw_dir else None
+        self.batch_size = batch_size
+        self.batch_kind = batch_kind
+        self.context_len = context_len
+        self.selection_config = dict(selection or {})
+        self.in_memory = in_memory
+        self.steps_per_epoch = steps_per_epoch
+        self.seed = seed
+        self.fetch_hint = fetch_hint
+        self.skip_bad = skip_bad
+        self.category = category
+        # a dataset generated on first use (random episodes), for smoke runs and tests
+        self.synthetic = dict(synthetic) if synthetic else None
+        self.store: store_lib.EpisodeStore | None = None
+        self.selection = None
+        if batch_kind not in ("transitions", "windows"):
+            raise ValueError(f"unknown batch_kind {batch_kind!r}; choose 'transitions' or 'windows'")
+
+    # Cheap check for start-up, before anything is loaded.
+    def check_available(self) -> None:
+        if store_lib.is_store(self.store_dir) or self.synthetic:
+            return
+        if _has_files(self.raw_dir):
+            return
+        looked = [str(self.store_dir)] + ([str(self.raw_dir)] if self.raw_dir else [])
+        hint = f"\nTo get it: {self.fetch_hint}" if self.fetch_hint else ""
+        raise DatasetNotFoundError(
+            f"dataset {self.name!r} not found: no store at {looked[0]}"
+            + (f" and no episode files in {looked[1]}" if len(looked) > 1 else "")
+            + f". Set paths.data_dir (or $GENDGRL_DATA_DIR) to where your datasets live.{hint}"
+        )
+
+    def prepare_data(self) -> None:
+        self.check_available()
+        if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
+            from gendgrl.data.synthetic import write_synthetic_episodes
+
+            write_synthetic_episodes(self.raw_dir, **_synthetic_args(self.synthetic))
+        if not store_lib.is_store(self.store_dir):
+            store_lib.convert_episodes(self.raw_dir, self.store_dir, skip_bad=self.skip_bad)
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.store is not None:
+            return
+        self.prepare_data()
+        self.store = store_lib.EpisodeStore.open(self.store_dir, in_memory=self.in_memory)
+        self.selection = self.store.select(seed=self.seed, **self.selection_config)
+
+    def make_sampler(self):
+        if self.batch_kind == "windows":
+            from gendgrl.data.windows import WindowSampler
+
+            return WindowSampler(
+                self.store, self.selection, batch_size=self.batch_size, context_len=self.context_len, seed=self.seed
+            )
+        return store_lib.TransitionSampler(self.store, self.selection, batch_size=self.batch_size, seed=self.seed)
+
+    def train_dataloader(self):
+        self.setup()
+        return _Epochs(self, self.make_sampler(), self.steps_per_epoch)
+
+    def statistics(self) -> dict[str, Any]:
+        self.setup()
+        return self.store.statistics(self.selection)

@@ -1,0 +1,39 @@
+"""Shared test helpers: compose the training config for tiny, fast runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
+
+# A run that finishes in seconds on 2 CPU cores: synthetic data, a few steps, a few short episodes.
+TINY = [
+    "dataset=synthetic",
+    "env.game=bigfish",
+    "env.max_episode_steps=20",
+    "callbacks.online_evaluation.episodes=2",
+    "callbacks.online_evaluation.num_envs=2",
+    "final_eval.episodes=2",
+    "final_eval.num_envs=2",
+    "trainer.max_epochs=2",
+    "dataset.steps_per_epoch=2",
+    "algo.batch_size=16",
+    "~callbacks.progress_bar",
+    "trainer.enable_progress_bar=false",
+]
+
+
+def tiny_config(tmp_path: Path, *overrides: str, run: str = "run") -> DictConfig:
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose(
+            config_name="train",
+            overrides=[
+                *TINY,
+                f"paths.data_dir={tmp_path / 'data'}",
+                f"paths.output_dir={tmp_path / run}",
+                *overrides,
+            ],
+        )
