@@ -1,0 +1,219 @@
+"""Training throughput: Lightning BC vs a bare PyTorch loop (same model, same batches from the store), and
+bf16 autocast + channels-last vs fp32 on CPU, with a check that a small BC run learns the same in both.
+
+    python -m benchmarks.bench_train [--quick]
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+
+from gendgrl.algos.bc import BC
+from gendgrl.data.store import EpisodeStore, TransitionSampler, write_store
+from gendgrl.data.synthetic import make_synthetic_store
+from gendgrl.envs import procgen
+
+
+def _bare_loop(module: BC, sampler, steps: int, warmup: int, bf16: bool) -> float:
+    """Samples/s of a plain loop: forward, backward, Adam step."""
+    opt = torch.optim.Adam(module.parameters(), lr=5e-4)
+    module.train()
+    it, start, seen = iter(sampler), None, 0
+    for step in range(steps):
+        if step == warmup:
+            start, seen = time.perf_counter(), 0
+        batch = next(it)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss = module.compute_loss(batch)["loss"]
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        seen += len(batch["actions"])
+    return seen / (time.perf_counter() - start)
+
+
+class _Timer(L.Callback):
+    def __init__(self, warmup: int):
+        self.warmup, self.start, self.seen = warmup, None, 0
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
+        if batch_idx == self.warmup:
+            self.start, self.seen = time.perf_counter(), 0
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        if self.start is not None:
+            self.seen += len(batch["actions"])
+            self.end = time.perf_counter()
+
+
+def _lightning(module: BC, sampler, steps: int, warmup: int) -> float:
+    timer = _Timer(warmup)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        max_steps=steps,
+        limit_train_batches=steps,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[timer],
+    )
+    trainer.fit(module, train_dataloaders=sampler)
+    return timer.seen / (timer.end - timer.start)
+
+
+def lightning_vs_bare(store: EpisodeStore, rounds: int, steps: int, warmup: int = 3) -> dict:
+    ratios, bare_rates, light_rates = [], [], []
+    for r in range(rounds):
+        torch.manual_seed(r)
+        bare = _bare_loop(BC(), TransitionSampler(store, batch_size=256, seed=r), steps, warmup, bf16=False)
+        torch.manual_seed(r)
+        light = _lightning(BC(), TransitionSampler(store, batch_size=256, seed=r), steps, warmup)
+        bare_rates.append(bare)
+        light_rates.append(light)
+        ratios.append(light / bare)
+        print(f"  round {r}: bare {bare:7.1f}  lightning {light:7.1f} samples/s  ratio {light / bare:.3f}")
+    return {
+        "bare_samples_per_s": float(np.median(bare_rates)),
+        "lightning_samples_per_s": float(np.median(light_rates)),
+        "lightning_over_bare": float(np.median(ratios)),
+        "target": 0.9,
+    }
+
+
+def bf16_channels_last_vs_fp32(store: EpisodeStore, rounds: int, steps: int, warmup: int = 3) -> dict:
+    ratios, fp32_rates, bf16_rates = [], [], []
+    for r in range(rounds):
+        torch.manual_seed(r)
+        fp32 = _bare_loop(BC(), TransitionSampler(store, batch_size=256, seed=r), steps, warmup, bf16=False)
+        torch.manual_seed(r)
+        fast = BC(channels_last=True)
+        fast.setup("fit")
+        bf16 = _bare_loop(fast, TransitionSampler(store, batch_size=256, seed=r), steps, warmup, bf16=True)
+        fp32_rates.append(fp32)
+        bf16_rates.append(bf16)
+        ratios.append(bf16 / fp32)
+        print(f"  round {r}: fp32 {fp32:7.1f}  bf16+CL {bf16:7.1f} samples/s  ratio {bf16 / fp32:.2f}")
+    return {
+        "fp32_samples_per_s": float(np.median(fp32_rates)),
+        "bf16_cl_samples_per_s": float(np.median(bf16_rates)),
+        "bf16_cl_over_fp32": float(np.median(ratios)),
+    }
+
+
+def _labeller(frames: np.ndarray) -> np.ndarray:
+    """A deterministic, learnable 'expert': the action is a function of the frame's colours."""
+    means = frames.reshape(len(frames), -1, 3).mean(axis=1)
+    return (means.argmax(axis=1) * 5 + (means.sum(axis=1) // 40).astype(int) % 5) % 15
+
+
+def _labelled_store(directory: Path, transitions: int, game: str = "bigfish") -> EpisodeStore:
+    """Real Procgen frames from training levels, labelled by `_labeller`, written as a store."""
+    env = procgen.ProcgenVecEnv(game, num_envs=16, start_level=0, num_levels=200, rand_seed=0)
+    obs, _ = env.reset()
+    buffers = [{"frames": [], "actions": [], "rewards": []} for _ in range(16)]
+    episodes, total = [], 0
+    while total < transitions:
+        actions = _labeller(obs)
+        next_obs, rewards, terminated, truncated, infos = env.step(actions)
+        for i in range(16):
+            b = buffers[i]
+            b["frames"].append(obs[i])
+            b["actions"].append(actions[i])
+            b["rewards"].append(rewards[i])
+            if terminated[i] or truncated[i] or len(b["actions"]) >= 200:
+                t = len(b["actions"])
+                frames = np.stack(b["frames"] + [next_obs[i]])
+                dones = np.zeros(t, bool)
+                dones[-1] = True
+                ep = {
+                    "observations": frames,
+                    "actions": np.asarray(b["actions"], np.int64),
+                    "rewards": np.asarray(b["rewards"], np.float32),
+                    "dones": dones,
+                }
+                episodes.append((ep, int(i), f"x_{len(episodes)}_{t}_{i}_0.00.npz"))
+                total += t
+                buffers[i] = {"frames": [], "actions": [], "rewards": []}
+        obs = next_obs
+    env.close()
+    return write_store(directory, iter(episodes), total, game=game)
+
+
+def bf16_learning_matches(tmp: Path, steps: int, episodes: int) -> dict:
+    """Train BC on labelled frames in fp32 and in bf16+CL from the same init and batches; compare."""
+    store = _labelled_store(tmp / "labelled", transitions=max(2000, steps * 32))
+    out = {}
+    for name, bf16 in (("fp32", False), ("bf16_cl", True)):
+        torch.manual_seed(0)
+        module = BC(channels_last=bf16)
+        module.setup("fit")
+        opt = torch.optim.Adam(module.parameters(), lr=5e-4)
+        sampler = TransitionSampler(store, batch_size=64, seed=0)
+        losses, it = [], iter(sampler)
+        for _ in range(steps):
+            try:
+                batch = next(it)
+            except StopIteration:
+                it = iter(sampler)
+                batch = next(it)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                loss = module.compute_loss(batch)["loss"]
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss))
+        split = procgen.LevelSplit("val", 200, 250)
+
+        def policy_fn(frames, module=module, bf16=bf16):
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                scores = module.action_scores(module.preprocess(torch.as_tensor(frames)))
+            return scores.argmax(-1).numpy()
+
+        result = procgen.evaluate(
+            procgen.FunctionPolicy(policy_fn), "bigfish", split, episodes=episodes, num_envs=8, seed=0,
+            max_episode_steps=300,
+        )
+        frames = np.asarray(store.frames[: min(2000, store.num_transitions)])
+        agreement = float((policy_fn(frames) == _labeller(frames)).mean())
+        out[name] = {
+            "final_loss": float(np.mean(losses[-20:])),
+            "first_loss": float(np.mean(losses[:5])),
+            "val_return": result.mean,
+            "label_agreement": agreement,
+        }
+        print(f"  {name}: loss {out[name]['first_loss']:.3f} -> {out[name]['final_loss']:.3f}, "
+              f"agreement {agreement:.3f}, val return {result.mean:.2f}")
+    out["loss_relative_difference"] = abs(out["bf16_cl"]["final_loss"] - out["fp32"]["final_loss"]) / max(
+        out["fp32"]["final_loss"], 1e-8
+    )
+    return out
+
+
+def main(quick: bool = False) -> dict:
+    torch.set_num_threads(2)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        store = make_synthetic_store(tmp, num_episodes=100 if quick else 400, levels=200, min_len=50, max_len=150)
+        rounds, steps = (2, 8) if quick else (3, 25)
+        print(f"store: {store.num_transitions} transitions; {rounds} rounds x {steps} steps, batch 256")
+        result = {"lightning_vs_bare": lightning_vs_bare(store, rounds, steps)}
+        result["bf16_cl_vs_fp32"] = bf16_channels_last_vs_fp32(store, rounds, steps)
+        result["bf16_learning"] = bf16_learning_matches(tmp, steps=60 if quick else 300, episodes=8 if quick else 30)
+    print(
+        f"lightning/bare = {result['lightning_vs_bare']['lightning_over_bare']:.3f} (target >= 0.9); "
+        f"bf16+CL/fp32 = {result['bf16_cl_vs_fp32']['bf16_cl_over_fp32']:.2f}; "
+        f"final loss rel. diff = {result['bf16_learning']['loss_relative_difference']:.3f}"
+    )
+    return result
+
+
+if __name__ == "__main__":
+    main(quick="--quick" in sys.argv)

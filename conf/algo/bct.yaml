@@ -1,0 +1,28 @@
+# Behaviour Cloning Transformer: a GPT over (state, action) tokens, no returns.
+# Final Procgen settings for 1M expert data (paper Table "hyperparameters used in Procgen experiments");
+# other datasets set their context length in conf/algo_dataset/bct_<dataset>.yaml.
+name: bct
+batch_size: 512
+epochs: 50
+module:
+  _target_: gendgrl.algos.sequence.BCT
+  num_actions: ${env.num_actions}
+  context_len: 30
+  # GPT size (paper / official dt.py)
+  n_layer: 6
+  n_head: 8
+  n_embd: 128
+  dropout: 0.1
+  max_timestep: 1000        # procgen's episode limit; later timesteps share the last embedding
+  # optimization (official values, hard-wired there): AdamW, warmup then cosine to lr_floor x lr
+  lr: 5.0e-4
+  betas: [0.9, 0.95]
+  weight_decay: 0.1         # Linear/Conv weights only
+  grad_clip: 1.0            # clipped in the module; a trainer.gradient_clip_val overrides it
+  warmup_tokens: 10240      # tokens = window steps (batch x context per step)
+  decay_tokens: null        # null = 6 x transitions x context (the official final_tokens)
+  lr_floor: 0.1
+  action_selection: sample  # sample (paper/official) | greedy | epsilon_greedy
+  epsilon: 0.0
+  scale_pixels: true
+  channels_last: false

@@ -1,0 +1,6 @@
+# @package _global_
+# BCT on procgen_mixed_1m: the paper's context length for this dataset (Table "hyperparameters used in Procgen
+# experiments"); everything else as conf/algo/bct.yaml.
+algo:
+  module:
+    context_len: 5
