@@ -202,3 +202,23 @@ def test_command_line_entry_point(tmp_path):
     assert len(results) == 1
     assert results[0].parent == tmp_path / "logs" / "train" / "bigfish" / "synthetic" / "bc" / "seed0"
     assert CONF_DIR
+
+
+@pytest.mark.parametrize("experiment", sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml")))
+def test_every_paper_experiment_composes_with_consistent_splits(tmp_path, experiment):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(
+            "train",
+            overrides=[f"experiment={experiment}", f"paths.data_dir={tmp_path}", f"paths.output_dir={tmp_path}/run"],
+        )
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    splits = resolved["env"]["splits"]
+    train_split, val_split, test_split = splits["train"], splits["val"], splits["test"]
+    if experiment.startswith("single_level"):
+        level = resolved["dataset"]["selection"]["levels"][0]
+        assert train_split["start"] == val_split["start"] == test_split["start"] == level
+    else:
+        assert train_split["stop"] <= val_split["start"] < val_split["stop"] <= test_split["start"]
+    assert resolved["dataset"]["store_dir"].startswith(str(tmp_path))
