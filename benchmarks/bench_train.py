@@ -178,7 +178,12 @@ def bf16_learning_matches(tmp: Path, steps: int, episodes: int) -> dict:
             return scores.argmax(-1).numpy()
 
         result = procgen.evaluate(
-            procgen.FunctionPolicy(policy_fn), "bigfish", split, episodes=episodes, num_envs=8, seed=0,
+            procgen.FunctionPolicy(policy_fn),
+            "bigfish",
+            split,
+            episodes=episodes,
+            num_envs=8,
+            seed=0,
             max_episode_steps=300,
         )
         frames = np.asarray(store.frames[: min(2000, store.num_transitions)])
@@ -189,8 +194,10 @@ def bf16_learning_matches(tmp: Path, steps: int, episodes: int) -> dict:
             "val_return": result.mean,
             "label_agreement": agreement,
         }
-        print(f"  {name}: loss {out[name]['first_loss']:.3f} -> {out[name]['final_loss']:.3f}, "
-              f"agreement {agreement:.3f}, val return {result.mean:.2f}")
+        print(
+            f"  {name}: loss {out[name]['first_loss']:.3f} -> {out[name]['final_loss']:.3f}, "
+            f"agreement {agreement:.3f}, val return {result.mean:.2f}"
+        )
     out["loss_relative_difference"] = abs(out["bf16_cl"]["final_loss"] - out["fp32"]["final_loss"]) / max(
         out["fp32"]["final_loss"], 1e-8
     )
@@ -201,12 +208,16 @@ def main(quick: bool = False) -> dict:
     torch.set_num_threads(2)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        store = make_synthetic_store(tmp, num_episodes=100 if quick else 400, levels=200, min_len=50, max_len=150)
+        store = make_synthetic_store(
+            tmp, num_episodes=100 if quick else 400, levels=200, min_len=50, max_len=150
+        )
         rounds, steps = (2, 8) if quick else (3, 25)
         print(f"store: {store.num_transitions} transitions; {rounds} rounds x {steps} steps, batch 256")
         result = {"lightning_vs_bare": lightning_vs_bare(store, rounds, steps)}
         result["bf16_cl_vs_fp32"] = bf16_channels_last_vs_fp32(store, rounds, steps)
-        result["bf16_learning"] = bf16_learning_matches(tmp, steps=60 if quick else 300, episodes=8 if quick else 30)
+        result["bf16_learning"] = bf16_learning_matches(
+            tmp, steps=60 if quick else 300, episodes=8 if quick else 30
+        )
     print(
         f"lightning/bare = {result['lightning_vs_bare']['lightning_over_bare']:.3f} (target >= 0.9); "
         f"bf16+CL/fp32 = {result['bf16_cl_vs_fp32']['bf16_cl_over_fp32']:.2f}; "

@@ -1,8 +1,8 @@
 """`make bench`: run every benchmarks/bench_*.py and write their results to benchmarks/results/<name>.json.
 
-    python -m benchmarks.run_all            # full
-    python -m benchmarks.run_all --quick    # small sizes, a smoke run
-    python -m benchmarks.run_all store eval # only these
+python -m benchmarks.run_all            # full
+python -m benchmarks.run_all --quick    # small sizes, a smoke run
+python -m benchmarks.run_all store eval # only these
 """
 
 from __future__ import annotations
@@ -20,11 +20,15 @@ HERE = Path(__file__).parent
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("names", nargs="*", help="benchmark topics (bench_<topic>.py); default all")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
-    available = sorted(m.name[len("bench_") :] for m in pkgutil.iter_modules([str(HERE)]) if m.name.startswith("bench_"))
+    available = sorted(
+        m.name[len("bench_") :] for m in pkgutil.iter_modules([str(HERE)]) if m.name.startswith("bench_")
+    )
     unknown = set(args.names) - set(available)
     if unknown:
         raise SystemExit(f"unknown benchmark(s) {sorted(unknown)}; available: {', '.join(available)}")

@@ -12,13 +12,12 @@ import pytest
 import torch
 from hydra.errors import HydraException
 from omegaconf import OmegaConf
+from tiny_runs import CONF_DIR, tiny_config
 
 from gendgrl.callbacks import online_eval
 from gendgrl.data.modules import DatasetNotFoundError
 from gendgrl.envs.procgen import EvalResult
 from gendgrl.train import ConfigError, train
-
-from tiny_runs import CONF_DIR, tiny_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -52,14 +51,16 @@ def test_end_to_end_run_writes_a_complete_run_folder(tmp_path):
     assert (run / "checkpoints" / "last.ckpt").exists()
     assert list((run / "tensorboard").rglob("events.out.tfevents*"))
     assert set(on_disk["splits"]) == {"train", "val", "test"}
-    for name, split in on_disk["splits"].items():
+    for split in on_disk["splits"].values():
         assert len(split["returns"]) == len(split["lengths"]) == len(split["levels"]) == 2
         assert split["mean"] == pytest.approx(np.mean(split["returns"]))
     assert all(0 <= lv < 200 for lv in on_disk["splits"]["train"]["levels"])
     assert all(200 <= lv < 250 for lv in on_disk["splits"]["val"]["levels"])
     assert all(lv >= 250 for lv in on_disk["splits"]["test"]["levels"])
     gap = on_disk["generalization_gap"]
-    assert gap["return"] == pytest.approx(on_disk["splits"]["train"]["mean"] - on_disk["splits"]["test"]["mean"])
+    assert gap["return"] == pytest.approx(
+        on_disk["splits"]["train"]["mean"] - on_disk["splits"]["test"]["mean"]
+    )
     assert on_disk["dataset"]["num_transitions"] > 0
     assert on_disk["seed"] == 0 and on_disk["package_version"]
 
@@ -211,7 +212,11 @@ def test_every_paper_experiment_composes_with_consistent_splits(tmp_path, experi
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose(
             "train",
-            overrides=[f"experiment={experiment}", f"paths.data_dir={tmp_path}", f"paths.output_dir={tmp_path}/run"],
+            overrides=[
+                f"experiment={experiment}",
+                f"paths.data_dir={tmp_path}",
+                f"paths.output_dir={tmp_path}/run",
+            ],
         )
     resolved = OmegaConf.to_container(cfg, resolve=True)
     splits = resolved["env"]["splits"]

@@ -1,7 +1,7 @@
 """Entry point: compose an experiment, train offline, select by validation return, evaluate, write results.
 
-    python train.py algo=cql dataset=procgen_expert_1m env.game=miner
-    gendgrl-train algo=bc dataset=synthetic trainer.max_epochs=2
+python train.py algo=cql dataset=procgen_expert_1m env.game=miner
+gendgrl-train algo=bc dataset=synthetic trainer.max_epochs=2
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import gendgrl
 from gendgrl.envs import procgen
-from gendgrl.utils import atomic_write_json, atomic_write_bytes, seed_everything
+from gendgrl.utils import atomic_write_bytes, atomic_write_json, seed_everything
 
 log = logging.getLogger(__name__)
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
@@ -147,7 +147,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         module.configure_from_data(datamodule)
     callbacks = [instantiate(c, _convert_="all") for c in cfg.callbacks.values() if c is not None]
     loggers = [instantiate(lg, _convert_="all") for lg in cfg.logger.values() if lg is not None]
-    trainer: L.Trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False, _convert_="all")
+    trainer: L.Trainer = instantiate(
+        cfg.trainer, callbacks=callbacks, logger=loggers or False, _convert_="all"
+    )
     for lg in loggers:
         lg.log_hyperparams(_flat(OmegaConf.to_container(cfg, resolve=True)))
 
@@ -168,7 +170,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "package_version": gendgrl.__version__,
         "algo": cfg.algo.name,
         "env": {"name": cfg.env.name, "game": cfg.env.game, "distribution_mode": cfg.env.distribution_mode},
-        "dataset": {"name": cfg.dataset.name, "store_dir": str(datamodule.store_dir), **datamodule.statistics()},
+        "dataset": {
+            "name": cfg.dataset.name,
+            "store_dir": str(datamodule.store_dir),
+            **datamodule.statistics(),
+        },
         "seed": cfg.seed,
         "normalization": cfg.env.normalization,
         "checkpoint": {
@@ -218,7 +224,9 @@ def _print_summary(results: dict[str, Any]) -> None:
     Console().print(table)
     if results["generalization_gap"]:
         gap = results["generalization_gap"]
-        Console().print(f"generalization gap (train - test): {gap['return']:.2f} ({gap['normalized_return']:.3f})")
+        Console().print(
+            f"generalization gap (train - test): {gap['return']:.2f} ({gap['normalized_return']:.3f})"
+        )
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")

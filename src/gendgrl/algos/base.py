@@ -1,4 +1,4 @@
-"""What every offline algorithm shares: observation preprocessing, the policy seam, action selection, optimizer.
+"""What every offline algorithm shares: preprocessing, the policy seam, action selection, optimizer.
 
 An algorithm subclass defines only what differs (d3rlpy-style): its networks, `compute_loss(batch) -> dict`
 (with a "loss" entry) and `action_scores(obs) -> (B, A)` (Q-values or logits). Evaluation sees only
@@ -55,7 +55,9 @@ class OfflineAlgorithm(L.LightningModule):
     ):
         super().__init__()
         if action_selection not in ACTION_SELECTION:
-            raise ValueError(f"unknown action_selection {action_selection!r}; choose one of {ACTION_SELECTION}")
+            raise ValueError(
+                f"unknown action_selection {action_selection!r}; choose one of {ACTION_SELECTION}"
+            )
         self.num_actions = num_actions
         self.lr = lr
         self.action_selection = action_selection

@@ -142,9 +142,15 @@ class OfflineDataModule(L.LightningDataModule):
             from gendgrl.data.windows import WindowSampler
 
             return WindowSampler(
-                self.store, self.selection, batch_size=self.batch_size, context_len=self.context_len, seed=self.seed
+                self.store,
+                self.selection,
+                batch_size=self.batch_size,
+                context_len=self.context_len,
+                seed=self.seed,
             )
-        return store_lib.TransitionSampler(self.store, self.selection, batch_size=self.batch_size, seed=self.seed)
+        return store_lib.TransitionSampler(
+            self.store, self.selection, batch_size=self.batch_size, seed=self.seed
+        )
 
     def train_dataloader(self):
         self.setup()
