@@ -1,6 +1,6 @@
-"""Online evaluation during offline training: rollouts on validation levels drive checkpointing and early stopping.
+"""Online evaluation during offline training: validation rollouts drive checkpointing and early stopping.
 
-Runs at the end of every `every_n_epochs`-th training epoch and logs `val/return` and `val/normalized_return`.
+Runs at the end of every `every_n_epochs`-th training epoch; logs `val/return` and `val/normalized_return`.
 Lightning's `ModelCheckpoint` and `EarlyStopping` (configured in conf/callbacks) monitor `val/return`; they must
 run after this callback in the same hook, which `conf/callbacks/default.yaml` arranges by listing order and
 `save_on_train_epoch_end` / `check_on_train_epoch_end`. To evaluate every N optimizer steps instead, set the
