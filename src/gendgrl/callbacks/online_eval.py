@@ -1,10 +1,9 @@
 """Online evaluation during offline training: validation rollouts drive checkpointing and early stopping.
 
 Runs at the end of every `every_n_epochs`-th training epoch; logs `val/return` and `val/normalized_return`.
-Lightning's `ModelCheckpoint` and `EarlyStopping` (configured in conf/callbacks) monitor `val/return`; they must
-run after this callback in the same hook, which `conf/callbacks/default.yaml` arranges by listing order and
-`save_on_train_epoch_end` / `check_on_train_epoch_end`. To evaluate every N optimizer steps instead, set the
-DataModule's `steps_per_epoch: N` so that an "epoch" is N steps.
+Lightning's `ModelCheckpoint` and `EarlyStopping` (conf/callbacks) monitor `val/return`: Lightning runs those
+monitoring callbacks after the others in `on_train_epoch_end`, so they see this epoch's value. To evaluate
+every N optimizer steps instead, set the DataModule's `steps_per_epoch: N` so that an "epoch" is N steps.
 """
 
 from __future__ import annotations
