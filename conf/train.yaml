@@ -17,6 +17,8 @@ defaults:
 
 task_name: train
 seed: 0
+# torch intra-op threads (null = torch's default)
+threads: null
 # resume: `ckpt_path=last` continues the run in the same run folder from its last.ckpt; or a path to a .ckpt
 ckpt_path: null
 # final evaluation of the best (by val/return) checkpoint on train / val / test levels

@@ -23,6 +23,7 @@ TINY = [
     "algo.batch_size=16",
     "~callbacks.progress_bar",
     "trainer.enable_progress_bar=false",
+    "threads=1",  # tiny models on 2 shared cores run faster on one thread
 ]
 
 

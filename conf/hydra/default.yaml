@@ -4,9 +4,7 @@ run:
   dir: ${paths.log_dir}/${task_name}/${env.game}/${dataset.name}/${algo.name}/seed${seed}
 sweep:
   dir: multirun/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
-  subdir: ${env.game}/${dataset.name}/${algo.name}/${hydra.job.override_dirname}/seed${seed}
+  # job number: stable for the same sweep command, so `ckpt_path=last` resumes each job of a requeued sweep
+  subdir: ${env.game}/${dataset.name}/${algo.name}/seed${seed}/job${hydra.job.num}
 job:
   chdir: false
-  config:
-    override_dirname:
-      exclude_keys: [seed, env.game, algo, dataset, ckpt_path]

@@ -1,6 +1,9 @@
 # @package _global_
 # The paper's BC grid (Appendix "Hyperparameters", Procgen), 3 seeds: python train.py -m sweep=bc env.game=miner
 # (the official repo's grid file used lr {1e-4,5e-4,5e-3} x batch {256,512})
+defaults:
+  - override /algo: bc
+
 hydra:
   sweeper:
     params:

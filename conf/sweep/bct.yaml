@@ -1,6 +1,9 @@
 # @package _global_
 # The paper's BCT grid (Appendix "Hyperparameters", Procgen), 3 seeds: python train.py -m sweep=bct env.game=miner
 # (the official repo's grid file used lr {5e-4,1e-4,5e-3} x batch {256,512} x context {5,10,30})
+defaults:
+  - override /algo: bct
+
 hydra:
   sweeper:
     params:

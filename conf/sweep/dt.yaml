@@ -1,6 +1,9 @@
 # @package _global_
 # The paper's DT grid (Appendix "Hyperparameters", Procgen), 3 seeds: python train.py -m sweep=dt env.game=miner
 # (the official repo's grid file used lr {5e-5,5e-4,1e-4} x batch 512 x context {5,10} x multiplier {1,5})
+defaults:
+  - override /algo: dt
+
 hydra:
   sweeper:
     params:

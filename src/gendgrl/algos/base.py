@@ -102,6 +102,11 @@ class OfflineAlgorithm(L.LightningModule):
         """Seed the generator behind stochastic action selection (evaluation reproducibility)."""
         self._action_rng.manual_seed(int(seed))
 
+    def bf16_inference(self) -> bool:
+        """Roll out in bf16 when training runs in bf16 (batched inference is ~2x faster on CPUs with AMX)."""
+        trainer = self._trainer
+        return trainer is not None and str(trainer.precision).startswith("bf16")
+
     def initial_state(self, num_envs: int) -> Any:
         return None
 
@@ -117,7 +122,8 @@ class OfflineAlgorithm(L.LightningModule):
         was_training = self.training
         self.eval()
         frames = torch.as_tensor(observations, device=self.device)
-        scores = self.action_scores(self.preprocess(frames))
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16_inference()):
+            scores = self.action_scores(self.preprocess(frames)).float()
         actions = select_actions(scores, self.action_selection, self.epsilon, self._action_rng)
         self.train(was_training)
         return actions.cpu().numpy(), state

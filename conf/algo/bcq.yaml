@@ -1,0 +1,22 @@
+# Discrete BCQ. Final Procgen settings for 1M expert data (paper Table "List of hyperparameters used in Procgen
+# experiments"); other datasets override in conf/algo_dataset/bcq_<dataset>.yaml (10M expert and the
+# single-level datasets use these values, as the paper says).
+name: bcq
+batch_size: 256   # the paper's table; the official configs/offline/final/bcq.json used 512
+epochs: 500       # the official final config; early stopping on val/return ends runs much sooner
+module:
+  _target_: gendgrl.algos.bcq.BCQ
+  num_actions: ${env.num_actions}
+  threshold: 0.5            # allow a' only where G(a'|s) / max G(.|s) > threshold
+  hidden: 256
+  encoder: impala           # impala = the official bcqresnetbase trunk; small = a tiny conv for tests
+  lr: 5.0e-4
+  gamma: 0.99
+  target_update: hard       # hard: copy every target_update_freq updates (also at update 0) | polyak
+  target_update_freq: 1000
+  tau: 0.005                # polyak only: θ' ← τθ + (1−τ)θ' every update
+  # Greedy is the masked argmax of Q (BCQ's own rule). The official evaluation was epsilon_greedy with 0.001.
+  action_selection: greedy  # greedy | sample | epsilon_greedy
+  epsilon: 0.001            # used by epsilon_greedy only
+  scale_pixels: true        # false = the official 0..255 inputs
+  channels_last: false

@@ -1,0 +1,22 @@
+# Discrete CQL on a double DQN. Final Procgen settings for 1M expert data (paper Table "List of
+# hyperparameters used in Procgen experiments"); other datasets override in conf/algo_dataset/cql_<dataset>.yaml
+# (10M expert, 25M suboptimal and the single-level datasets use these values, as the paper says).
+name: cql
+batch_size: 256
+epochs: 1000      # the official final config; early stopping on val/return ends runs much sooner
+module:
+  _target_: gendgrl.algos.cql.CQL
+  num_actions: ${env.num_actions}
+  alpha: 4.0                # weight of E[logsumexp_a Q(s,a) - Q(s,a_data)] (official cql_alpha)
+  hidden: 256
+  encoder: impala           # impala = the paper's IMPALA ResNet (official pporesnetbase); small = tests
+  lr: 5.0e-4
+  gamma: 0.99
+  target_update: hard       # hard: copy every target_update_freq updates (also at update 0) | polyak
+  target_update_freq: 1000
+  tau: 0.005                # polyak only: θ' ← τθ + (1−τ)θ' every update
+  # The official evaluation was epsilon_greedy with 0.001.
+  action_selection: greedy  # greedy | sample | epsilon_greedy
+  epsilon: 0.001            # used by epsilon_greedy only
+  scale_pixels: true        # false = the official 0..255 inputs
+  channels_last: false
