@@ -4,6 +4,7 @@
 name: bcq
 batch_size: 256   # the paper's table; the official configs/offline/final/bcq.json used 512
 epochs: 500       # the official final config; early stopping on val/return ends runs much sooner
+precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
 module:
   _target_: gendgrl.algos.bcq.BCQ
   num_actions: ${env.num_actions}

@@ -4,6 +4,7 @@
 name: bct
 batch_size: 512
 epochs: 50
+precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
 module:
   _target_: gendgrl.algos.sequence.BCT
   num_actions: ${env.num_actions}

@@ -4,6 +4,7 @@
 name: cql
 batch_size: 256
 epochs: 1000      # the official final config; early stopping on val/return ends runs much sooner
+precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
 module:
   _target_: gendgrl.algos.cql.CQL
   num_actions: ${env.num_actions}

@@ -3,6 +3,7 @@
 name: iql
 batch_size: 512   # the paper's table and the official final config (the official grid only tried 256)
 epochs: 100
+precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
 module:
   _target_: gendgrl.algos.iql.IQL
   num_actions: ${env.num_actions}

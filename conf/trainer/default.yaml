@@ -2,7 +2,8 @@ _target_: lightning.Trainer
 accelerator: cpu
 devices: 1
 max_epochs: ${algo.epochs}
-precision: 32-true  # bf16-mixed: see benchmarks/bench_train.py before changing the CPU default
+# per algorithm (algo.precision): bf16-mixed where benchmarks/bench_train.py showed it learns like fp32
+precision: ${algo.precision}
 deterministic: false
 log_every_n_steps: 50
 num_sanity_val_steps: 0

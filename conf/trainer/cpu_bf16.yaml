@@ -1,3 +1,0 @@
-defaults:
-  - default
-precision: bf16-mixed
