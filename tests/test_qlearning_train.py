@@ -2,38 +2,20 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+import tiny_runs
 import torch
-from hydra import compose, initialize_config_dir
-
-CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
-
-pytestmark = pytest.mark.skipif(
-    importlib.util.find_spec("gendgrl.data.store") is None,
-    reason="gendgrl.data.store (the synthetic Procgen store) is not written yet",
-)
 
 # seconds on 2 CPU cores: a synthetic store, 3 updates, 2 short episodes per evaluation
 FAST = [
-    "dataset=synthetic",
-    "env.game=bigfish",
-    "env.max_episode_steps=20",
-    "callbacks.online_evaluation.episodes=2",
-    "callbacks.online_evaluation.num_envs=2",
-    "final_eval.episodes=2",
-    "final_eval.num_envs=2",
     "trainer.max_epochs=1",
     "dataset.steps_per_epoch=3",
     "algo.batch_size=8",
     "logger=none",
     "~callbacks.learning_rate_monitor",
-    "~callbacks.progress_bar",
-    "trainer.enable_progress_bar=false",
-    "++threads=1",  # small batches: a second thread only adds contention on a shared machine
 ]
 
 
@@ -43,9 +25,7 @@ def data_dir(tmp_path_factory):
 
 
 def tiny_config(tmp_path: Path, data_dir: Path, *overrides: str):
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        paths = [f"paths.data_dir={data_dir}", f"paths.output_dir={tmp_path / 'run'}"]
-        return compose(config_name="train", overrides=[*FAST, *paths, *overrides])
+    return tiny_runs.tiny_config(tmp_path, *FAST, *overrides, data_dir=data_dir)
 
 
 @pytest.mark.parametrize("algo", ["bcq", "cql", "iql"])

@@ -3,7 +3,6 @@ from small problems."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from types import SimpleNamespace
 
@@ -270,36 +269,23 @@ def test_configure_from_data_sets_the_conditioning_and_schedule(tmp_path):
 
 # ---------------------------------------------------------------------------------------------- train.py
 
-_SPINE = all(importlib.util.find_spec(m) for m in ("gendgrl.data.store", "gendgrl.envs.procgen", "procgen"))
 
 
-@pytest.mark.skipif(not _SPINE, reason="needs gendgrl.data.store, gendgrl.envs.procgen and procgen installed")
 @pytest.mark.parametrize("algo", ["dt", "bct"])
 def test_train_py_trains_and_evaluates(tmp_path, algo):
-    from hydra import compose, initialize_config_dir
+    from tiny_runs import tiny_config
 
-    from gendgrl.train import CONF_DIR, train
+    from gendgrl.train import train
 
-    overrides = [
+    cfg = tiny_config(
+        tmp_path,
         f"algo={algo}",
-        "dataset=synthetic",
-        f"paths.data_dir={tmp_path}",
-        f"paths.output_dir={tmp_path}/run",
-        "env.max_episode_steps=20",
-        "callbacks.online_evaluation.episodes=2",
-        "callbacks.online_evaluation.num_envs=2",
-        "final_eval.episodes=2",
-        "final_eval.num_envs=2",
         "trainer.max_epochs=1",
         "dataset.steps_per_epoch=3",
+        "algo.batch_size=8",  # the full-size GPT, small batches: seconds on a CPU
         "logger=none",
         "~callbacks.learning_rate_monitor",
-        "~callbacks.progress_bar",
-        "trainer.enable_progress_bar=false",
-        "algo.batch_size=8",  # the full-size GPT, small batches: seconds on a CPU
-    ]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="train", overrides=overrides)
+    )
     results = train(cfg)
     assert results["algo"] == algo
     for split in ("train", "val", "test"):

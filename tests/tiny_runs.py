@@ -27,13 +27,16 @@ TINY = [
 ]
 
 
-def tiny_config(tmp_path: Path, *overrides: str, run: str = "run") -> DictConfig:
+def tiny_config(
+    tmp_path: Path, *overrides: str, run: str = "run", data_dir: Path | None = None
+) -> DictConfig:
+    """The training config for a tiny run in `tmp_path/run`; later overrides win over TINY's."""
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         return compose(
             config_name="train",
             overrides=[
                 *TINY,
-                f"paths.data_dir={tmp_path / 'data'}",
+                f"paths.data_dir={data_dir or tmp_path / 'data'}",
                 f"paths.output_dir={tmp_path / run}",
                 *overrides,
             ],

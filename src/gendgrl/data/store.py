@@ -668,7 +668,36 @@ def to_float_chw(frames: torch.Tensor) -> torch.Tensor:
     return frames.permute(0, 3, 1, 2).float().div_(255)
 
 
-class TransitionSampler:
+class ShuffledBatches:
+    """Shared iteration contract of the samplers: each pass is one epoch of minibatches without replacement,
+    in an order drawn from (seed, epoch); the epoch advances after every pass and ``set_epoch(e)`` pins it
+    (e.g. when resuming). Subclasses set `num_items` and implement `_batch(positions)`."""
+
+    num_items: int
+    batch_size: int
+    seed: int
+    drop_last: bool
+    epoch: int = 0
+
+    def __len__(self) -> int:
+        n = self.num_items
+        return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        rng = np.random.default_rng([self.seed, self.epoch])
+        self.epoch += 1
+        order = rng.permutation(self.num_items)
+        for b in range(len(self)):
+            yield self._batch(order[b * self.batch_size : (b + 1) * self.batch_size])
+
+    def _batch(self, positions: np.ndarray) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+
+class TransitionSampler(ShuffledBatches):
     """Random minibatches of transitions (s, a, r, s', done), one epoch without replacement per iteration.
 
     Each pass over the sampler is one epoch in an order drawn from (seed, epoch); the epoch counter advances
@@ -696,19 +725,12 @@ class TransitionSampler:
         self.epoch = 0
         self._has_next = store.has_next
 
-    def __len__(self) -> int:
-        n = len(self.indices)
-        return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
+    @property
+    def num_items(self) -> int:
+        return len(self.indices)
 
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
-        rng = np.random.default_rng([self.seed, self.epoch])
-        self.epoch += 1
-        order = self.indices[rng.permutation(len(self.indices))]
-        for b in range(len(self)):
-            yield self.gather(order[b * self.batch_size : (b + 1) * self.batch_size])
+    def _batch(self, positions: np.ndarray) -> dict[str, torch.Tensor]:
+        return self.gather(self.indices[positions])
 
     def gather(self, indices: np.ndarray) -> dict[str, torch.Tensor]:
         """The batch for the given store rows: one gather fetches s and s' for all of them."""

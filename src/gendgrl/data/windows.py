@@ -23,12 +23,11 @@ Batches (dicts of torch tensors, ctx = context_len, windows padded at the end):
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterator
 
 import numpy as np
 import torch
 
-from gendgrl.data.store import EpisodeStore, Selection
+from gendgrl.data.store import EpisodeStore, Selection, ShuffledBatches
 
 PAD_ACTION = -1
 
@@ -55,7 +54,7 @@ class WindowIndex:
         return begin, end - begin
 
 
-class WindowSampler:
+class WindowSampler(ShuffledBatches):
     """Random minibatches of context windows, one draw per selected transition per epoch.
 
     Same iteration contract as `TransitionSampler`: `len()` is batches per epoch, each pass is one epoch in
@@ -102,19 +101,12 @@ class WindowSampler:
     def num_windows(self) -> int:
         return len(self.rows)
 
-    def __len__(self) -> int:
-        n = self.num_windows
-        return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
+    @property
+    def num_items(self) -> int:
+        return self.num_windows
 
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
-        rng = np.random.default_rng([self.seed, self.epoch])
-        self.epoch += 1
-        order = rng.permutation(self.num_windows)
-        for b in range(len(self)):
-            yield self.gather_positions(order[b * self.batch_size : (b + 1) * self.batch_size])
+    def _batch(self, positions: np.ndarray) -> dict[str, torch.Tensor]:
+        return self.gather_positions(positions)
 
     # ------------------------------------------------------------------------------------------ windows
 
