@@ -204,16 +204,18 @@ def bf16_learning_matches(tmp: Path, steps: int, episodes: int) -> dict:
     return out
 
 
-def main(quick: bool = False) -> dict:
-    torch.set_num_threads(2)
+def main(quick: bool = False, threads: int = 1) -> dict:
+    # One thread: on a shared 2-core machine two OpenMP threads collapse (10-20x) whenever another process
+    # runs; ratios measured on one thread are stable. Pass threads=2 on a quiet machine.
+    torch.set_num_threads(threads)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         store = make_synthetic_store(
             tmp, num_episodes=100 if quick else 400, levels=200, min_len=50, max_len=150
         )
-        rounds, steps = (2, 8) if quick else (3, 25)
+        rounds, steps = (2, 8) if quick else (5, 30)
         print(f"store: {store.num_transitions} transitions; {rounds} rounds x {steps} steps, batch 256")
-        result = {"lightning_vs_bare": lightning_vs_bare(store, rounds, steps)}
+        result = {"torch_threads": threads, "lightning_vs_bare": lightning_vs_bare(store, rounds, steps)}
         result["bf16_cl_vs_fp32"] = bf16_channels_last_vs_fp32(store, rounds, steps)
         result["bf16_learning"] = bf16_learning_matches(
             tmp, steps=60 if quick else 300, episodes=8 if quick else 30

@@ -2,14 +2,14 @@ import os
 
 import pytest
 
-# Keep torch and procgen to the machine's 2 cores and quiet.
-os.environ.setdefault("OMP_NUM_THREADS", "2")
 os.environ.setdefault("HYDRA_FULL_ERROR", "1")
 
 
 @pytest.fixture(autouse=True)
 def _torch_threads():
+    # One intra-op thread: the tests' models and batches are tiny, and on a shared 2-core machine two
+    # OpenMP threads slow down 10-20x whenever another process runs.
     import torch
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
     yield
