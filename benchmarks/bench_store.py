@@ -252,7 +252,8 @@ def _take(episodes, transitions: int):
 
 
 def main(quick: bool = False) -> dict:
-    torch.set_num_threads(min(2, os.cpu_count() or 1))
+    # one thread: stable on a shared machine (two OpenMP threads collapse when another process runs)
+    torch.set_num_threads(1)
     transitions = 20_000 if quick else 200_000
     big = 0 if quick else 1_000_000
     need_gb = transitions * FRAME_BYTES * 2.2 / 1e9 + big * (FRAME_BYTES + 21) / 1e9
