@@ -15,11 +15,15 @@ ppo_run: null      # a PPO run folder (final.pt, checkpoints/index.json); needed
 checkpoint: null   # or one checkpoint file for the expert ("final") source; default <ppo_run>/final.pt
 num_envs: 64       # the official collector's 64 parallel envs
 precision: bf16    # bf16 | fp32 inference
+threads: null      # torch CPU threads (null = torch's default; 1 is faster on a busy machine)
 action_selection: sample  # sample (the official collector) | greedy
 format: npz        # npz (the collector's container) | npy (pickled dict, the release's container)
 obs_layout: hwc    # hwc uint8 is 4x smaller than the collector's chw float32 (obs_layout=chw obs_dtype=float32)
 obs_dtype: uint8
 compress: true
+# At N transitions: true = let the running episodes end and keep them (no bias towards short episodes);
+# false = drop them, the official collector's rule (biased low for small datasets)
+finish_running: true
 overwrite: false
 build_store: true  # convert the episodes into an EpisodeStore right away
 progress: true

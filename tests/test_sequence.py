@@ -270,7 +270,6 @@ def test_configure_from_data_sets_the_conditioning_and_schedule(tmp_path):
 # ---------------------------------------------------------------------------------------------- train.py
 
 
-
 @pytest.mark.parametrize("algo", ["dt", "bct"])
 def test_train_py_trains_and_evaluates(tmp_path, algo):
     from tiny_runs import tiny_config
