@@ -53,8 +53,12 @@ def test_iqm_gap_and_intervals_over_seeds_and_games(tmp_path):
 
 def test_command_writes_report_files_and_rejects_an_empty_folder(tmp_path, capsys):
     _write_run(tmp_path, "bc", "miner", 0, 0.8, 0.4)
+    _write_run(tmp_path, "ppo", "miner", 0, 0.9, 0.5)
+    ppo = tmp_path / "ppo" / "miner" / "seed0" / "results.json"
+    ppo.write_text(ppo.read_text().replace('{"name": "d"}', "null"))  # online runs carry no dataset
     main([str(tmp_path), "--reps", "200"])
     assert (tmp_path / "report.json").exists()
-    assert "| bc | d | test |" in (tmp_path / "report.md").read_text()
+    report = (tmp_path / "report.md").read_text()
+    assert "| bc | d | test |" in report and "| ppo | online | test |" in report
     with pytest.raises(FileNotFoundError, match="no results.json"):
         main([str(tmp_path / "nothing")])

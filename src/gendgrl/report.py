@@ -49,7 +49,8 @@ def aggregate(runs: list[dict[str, Any]], reps: int = 10_000, seed: int = 0) -> 
 
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for run in runs:
-        groups[(run["algo"], run["dataset"]["name"])].append(run)
+        dataset = (run.get("dataset") or {}).get("name", "online")  # PPO runs have no dataset
+        groups[(run["algo"], dataset)].append(run)
     per_game, aggregates = [], []
     for (algo, dataset), group in sorted(groups.items()):
         games = sorted({r["env"]["game"] for r in group})
