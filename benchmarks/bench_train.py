@@ -16,9 +16,10 @@ import numpy as np
 import torch
 
 from gendgrl.algos.bc import BC
-from gendgrl.data.store import EpisodeStore, TransitionSampler, write_store
+from gendgrl.data.store import EpisodeStore, TransitionSampler, convert_episodes
 from gendgrl.data.synthetic import make_synthetic_store
 from gendgrl.envs import procgen
+from gendgrl.online.collect import collect_episodes
 
 
 def _bare_loop(module: BC, sampler, steps: int, warmup: int, bf16: bool) -> float:
@@ -115,36 +116,17 @@ def _labeller(frames: np.ndarray) -> np.ndarray:
 
 
 def _labelled_store(directory: Path, transitions: int, game: str = "bigfish") -> EpisodeStore:
-    """Real Procgen frames from training levels, labelled by `_labeller`, written as a store."""
-    env = procgen.ProcgenVecEnv(game, num_envs=16, start_level=0, num_levels=200, rand_seed=0)
-    obs, _ = env.reset()
-    buffers = [{"frames": [], "actions": [], "rewards": []} for _ in range(16)]
-    episodes, total = [], 0
-    while total < transitions:
-        actions = _labeller(obs)
-        next_obs, rewards, terminated, truncated, infos = env.step(actions)
-        for i in range(16):
-            b = buffers[i]
-            b["frames"].append(obs[i])
-            b["actions"].append(actions[i])
-            b["rewards"].append(rewards[i])
-            if terminated[i] or truncated[i] or len(b["actions"]) >= 200:
-                t = len(b["actions"])
-                frames = np.stack(b["frames"] + [next_obs[i]])
-                dones = np.zeros(t, bool)
-                dones[-1] = True
-                ep = {
-                    "observations": frames,
-                    "actions": np.asarray(b["actions"], np.int64),
-                    "rewards": np.asarray(b["rewards"], np.float32),
-                    "dones": dones,
-                }
-                episodes.append((ep, int(i), f"x_{len(episodes)}_{t}_{i}_0.00.npz"))
-                total += t
-                buffers[i] = {"frames": [], "actions": [], "rewards": []}
-        obs = next_obs
-    env.close()
-    return write_store(directory, iter(episodes), total, game=game)
+    """Real Procgen frames from training levels, labelled by `_labeller`, collected into a store."""
+    collect_episodes(
+        procgen.FunctionPolicy(_labeller),
+        game,
+        procgen.LevelSplit("train", 0, 200),
+        directory / "episodes",
+        num_transitions=transitions,
+        num_envs=16,
+        compress=False,
+    )
+    return convert_episodes(directory / "episodes", directory / "store")
 
 
 def bf16_learning_matches(tmp: Path, steps: int, episodes: int) -> dict:
