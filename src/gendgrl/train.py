@@ -6,6 +6,7 @@ gendgrl-train algo=bc dataset=synthetic trainer.max_epochs=2
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 from typing import Any
@@ -114,8 +115,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if results_path.exists():
         if cfg.ckpt_path == "last":
             log.info("%s exists: the run is complete", results_path)
-            import json
-
             return json.loads(results_path.read_text())
         if not cfg.get("overwrite", False):
             raise ConfigError(

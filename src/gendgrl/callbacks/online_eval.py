@@ -44,7 +44,6 @@ class OnlineEvaluation(L.Callback):
         # Same levels at every evaluation (a fair comparison between epochs) unless asked otherwise.
         self.fixed_levels = fixed_levels
         self.progress = progress
-        self.history: list[dict[str, Any]] = []
 
     def _evaluate(self, pl_module: L.LightningModule, epoch: int):
         seed = self.seed if self.fixed_levels else self.seed + epoch
@@ -72,4 +71,3 @@ class OnlineEvaluation(L.Callback):
         # Logged from the callback so ModelCheckpoint/EarlyStopping see it in this same hook.
         pl_module.log("val/return", mean, on_epoch=True, prog_bar=True)
         pl_module.log("val/normalized_return", normalized, on_epoch=True)
-        self.history.append({"epoch": epoch, "step": trainer.global_step, "return": mean})
