@@ -70,43 +70,46 @@ def _lightning(module: BC, sampler, steps: int, warmup: int) -> float:
     return timer.seen / (timer.end - timer.start)
 
 
-def lightning_vs_bare(store: EpisodeStore, rounds: int, steps: int, warmup: int = 3) -> dict:
-    ratios, bare_rates, light_rates = [], [], []
+def _paired_rounds(baseline, candidate, names: tuple[str, str], store, rounds: int) -> dict:
+    """Run baseline and candidate side by side in each round (same seed, same batches); median rates and the
+    median of the per-round ratios candidate / baseline."""
+    rates: dict[str, list[float]] = {names[0]: [], names[1]: []}
+    ratios = []
     for r in range(rounds):
         torch.manual_seed(r)
-        bare = _bare_loop(BC(), TransitionSampler(store, batch_size=256, seed=r), steps, warmup, bf16=False)
+        base = baseline(TransitionSampler(store, batch_size=256, seed=r))
         torch.manual_seed(r)
-        light = _lightning(BC(), TransitionSampler(store, batch_size=256, seed=r), steps, warmup)
-        bare_rates.append(bare)
-        light_rates.append(light)
-        ratios.append(light / bare)
-        print(f"  round {r}: bare {bare:7.1f}  lightning {light:7.1f} samples/s  ratio {light / bare:.3f}")
-    return {
-        "bare_samples_per_s": float(np.median(bare_rates)),
-        "lightning_samples_per_s": float(np.median(light_rates)),
-        "lightning_over_bare": float(np.median(ratios)),
-        "target": 0.9,
-    }
+        cand = candidate(TransitionSampler(store, batch_size=256, seed=r))
+        rates[names[0]].append(base)
+        rates[names[1]].append(cand)
+        ratios.append(cand / base)
+        print(f"  round {r}: {names[0]} {base:7.1f}  {names[1]} {cand:7.1f} samples/s  ({cand / base:.2f}x)")
+    result = {f"{name}_samples_per_s": float(np.median(v)) for name, v in rates.items()}
+    result[f"{names[1]}_over_{names[0]}"] = float(np.median(ratios))
+    return result
+
+
+def lightning_vs_bare(store: EpisodeStore, rounds: int, steps: int, warmup: int = 3) -> dict:
+    result = _paired_rounds(
+        lambda sampler: _bare_loop(BC(), sampler, steps, warmup, bf16=False),
+        lambda sampler: _lightning(BC(), sampler, steps, warmup),
+        ("bare", "lightning"),
+        store,
+        rounds,
+    )
+    return {**result, "target": 0.9}
 
 
 def bf16_channels_last_vs_fp32(store: EpisodeStore, rounds: int, steps: int, warmup: int = 3) -> dict:
-    ratios, fp32_rates, bf16_rates = [], [], []
-    for r in range(rounds):
-        torch.manual_seed(r)
-        fp32 = _bare_loop(BC(), TransitionSampler(store, batch_size=256, seed=r), steps, warmup, bf16=False)
-        torch.manual_seed(r)
+    def bf16_cl(sampler):
         fast = BC(channels_last=True)
         fast.setup("fit")
-        bf16 = _bare_loop(fast, TransitionSampler(store, batch_size=256, seed=r), steps, warmup, bf16=True)
-        fp32_rates.append(fp32)
-        bf16_rates.append(bf16)
-        ratios.append(bf16 / fp32)
-        print(f"  round {r}: fp32 {fp32:7.1f}  bf16+CL {bf16:7.1f} samples/s  ratio {bf16 / fp32:.2f}")
-    return {
-        "fp32_samples_per_s": float(np.median(fp32_rates)),
-        "bf16_cl_samples_per_s": float(np.median(bf16_rates)),
-        "bf16_cl_over_fp32": float(np.median(ratios)),
-    }
+        return _bare_loop(fast, sampler, steps, warmup, bf16=True)
+
+    def fp32(sampler):
+        return _bare_loop(BC(), sampler, steps, warmup, bf16=False)
+
+    return _paired_rounds(fp32, bf16_cl, ("fp32", "bf16_cl"), store, rounds)
 
 
 def _labeller(frames: np.ndarray) -> np.ndarray:
