@@ -105,7 +105,7 @@ def main(quick: bool = False) -> dict:
     print(f"  {'episodes':>9} {'steps':>7} {'steps/s':>9} {'click ms':>9} {'search ms':>10} {'reward':>7}")
     print(f"  {env['episodes']:>9} {env['steps']:>7} {env['steps_per_s']:>9.0f} {env['click_ms']:>9.3f} "
           f"{env['search_step_ms']:>10.2f} {env['mean_reward']:>7.3f}")  # fmt: skip
-    print(f"Search (bm25s, Lucene-like; {search['products']} products)")
+    print(f"Search (Lucene-equal BM25; {search['products']} products)")
     print(f"  {'generate s':>10} {'index s':>8} {'cached s':>9} {'mean ms':>8} {'p50 ms':>7} {'p95 ms':>7}")
     s = search
     print(f"  {s['generate_s']:>10.1f} {s['index_s']:>8.1f} {s['index_cached_s']:>9.1f} "

@@ -14,6 +14,7 @@ import time
 import traceback
 from pathlib import Path
 
+from gendgrl import hardware
 from gendgrl.utils import atomic_write_json
 
 HERE = Path(__file__).parent
@@ -42,6 +43,8 @@ def main() -> None:
             traceback.print_exc()
             failed.append(name)
             continue
+        # every result file says which machine produced it (CPU model and capabilities, threads, precision)
+        result.setdefault("machine", hardware.machine_description())
         atomic_write_json(HERE / "results" / f"{name}{'_quick' if args.quick else ''}.json", result)
         print(f"--- bench_{name}: {time.perf_counter() - start:.0f} s")
     if failed:

@@ -12,7 +12,7 @@ resume: false     # true: continue an unfinished run from <output_dir>/last.pt
 overwrite: false  # true: train again into a folder that holds a finished run
 threads: null     # torch CPU threads (null = torch's default; 1 is much faster on a busy machine)
 env_threads: null # procgen's stepping threads (null = min(4, cores))
-precision: bf16   # bf16 | fp32 (CPU autocast; bf16 is ~2x faster on CPU)
+precision: auto   # auto | bf16 | fp32 (CPU autocast; auto = bf16 only with AMX/AVX512-BF16, where it is ~2x faster)
 log_every_updates: 1
 
 ppo:
@@ -35,6 +35,7 @@ ppo:
 model:
   channels: [16, 32, 32]
   hidden: 256
+  residual_block: official  # official (gen_dgrl: relu(x) + F(relu(x))) | textbook (x + F(relu(x)))
 
 # Scored checkpoints (the collection recipes pick from them): every N updates, plus final.pt at the end.
 checkpoint:

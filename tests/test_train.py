@@ -205,8 +205,9 @@ def test_command_line_entry_point(tmp_path):
     assert CONF_DIR
 
 
+@pytest.mark.parametrize("protocol", ["default", "paper"])
 @pytest.mark.parametrize("experiment", sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml")))
-def test_every_paper_experiment_composes_with_consistent_splits(tmp_path, experiment):
+def test_every_paper_experiment_composes_with_consistent_splits(tmp_path, experiment, protocol):
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
@@ -214,6 +215,7 @@ def test_every_paper_experiment_composes_with_consistent_splits(tmp_path, experi
             "train",
             overrides=[
                 f"experiment={experiment}",
+                f"protocol={protocol}",
                 f"paths.data_dir={tmp_path}",
                 f"paths.output_dir={tmp_path}/run",
             ],
@@ -221,9 +223,15 @@ def test_every_paper_experiment_composes_with_consistent_splits(tmp_path, experi
     resolved = OmegaConf.to_container(cfg, resolve=True)
     splits = resolved["env"]["splits"]
     train_split, val_split, test_split = splits["train"], splits["val"], splits["test"]
-    if experiment.startswith("single_level"):
+    if resolved["env"]["name"] == "webshop":  # named goal splits (gendgrl.envs.webshop.factory.goal_splits)
+        names = [train_split["name"], val_split["name"], test_split["name"]]
+        assert names == ["train_eval", "validation", "test"]
+    elif experiment.startswith("single_level"):
         level = resolved["dataset"]["selection"]["levels"][0]
         assert train_split["start"] == val_split["start"] == test_split["start"] == level
     else:
         assert train_split["stop"] <= val_split["start"] < val_split["stop"] <= test_split["start"]
     assert resolved["dataset"]["store_dir"].startswith(str(tmp_path))
+    assert resolved["protocol"]["name"] == protocol
+    # a protocol sets values inside callbacks; an experiment that drops one must not leave a partial node
+    assert all("_target_" in c for c in resolved["callbacks"].values() if c is not None)

@@ -2,14 +2,16 @@
 name: bc
 batch_size: 256
 epochs: 100
-# bf16 autocast + channels-last: same loss and returns as fp32 in benchmarks/bench_train.py, faster on CPU
-precision: bf16-mixed
+precision: auto      # auto = from the hardware (gendgrl.hardware): bf16-mixed on AMX/AVX512-BF16 CPUs and
+                     # bf16 GPUs when bf16_validated, else 32-true; or set 32-true / bf16-mixed / 16-mixed
+bf16_validated: true # bf16 learns like fp32 here: benchmarks/bench_precision.py (results/precision.json)
 module:
   _target_: gendgrl.algos.bc.BC
   num_actions: ${env.num_actions}
   hidden: 256
+  residual_block: official  # official (gen_dgrl: relu(x) + F(relu(x))) | textbook (x + F(relu(x)))
   lr: 5.0e-4
-  action_selection: greedy  # greedy | sample | epsilon_greedy (the official code sampled BC: eval_eps 0.001)
+  action_selection: sample  # sample (official BC: eval_eps 0.001 != 0 sampled from pi) | greedy | epsilon_greedy
   epsilon: 0.0
   scale_pixels: true        # false = the official 0..255 inputs
   channels_last: true

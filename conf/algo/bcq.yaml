@@ -4,12 +4,14 @@
 name: bcq
 batch_size: 256   # the paper's table; the official configs/offline/final/bcq.json used 512
 epochs: 500       # the official final config; early stopping on val/return ends runs much sooner
-precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
+precision: auto      # auto = from the hardware and bf16_validated (see conf/algo/bc.yaml)
+bf16_validated: true # bf16 learns like fp32: benchmarks/bench_precision.py (results/precision.json)
 module:
   _target_: gendgrl.algos.bcq.BCQ
   num_actions: ${env.num_actions}
   threshold: 0.5            # allow a' only where G(a'|s) / max G(.|s) > threshold
   hidden: 256
+  residual_block: official  # official (gen_dgrl: relu(x) + F(relu(x))) | textbook (x + F(relu(x)))
   encoder: impala           # impala = the official bcqresnetbase trunk; small = a tiny conv for tests
   lr: 5.0e-4
   gamma: 0.99

@@ -4,12 +4,14 @@
 name: cql
 batch_size: 256
 epochs: 1000      # the official final config; early stopping on val/return ends runs much sooner
-precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
+precision: auto      # auto = from the hardware and bf16_validated (see conf/algo/bc.yaml)
+bf16_validated: true # bf16 learns like fp32: benchmarks/bench_precision.py (results/precision.json)
 module:
   _target_: gendgrl.algos.cql.CQL
   num_actions: ${env.num_actions}
   alpha: 4.0                # weight of E[logsumexp_a Q(s,a) - Q(s,a_data)] (official cql_alpha)
   hidden: 256
+  residual_block: official  # official (gen_dgrl: relu(x) + F(relu(x))) | textbook (x + F(relu(x)))
   encoder: impala           # impala = the paper's IMPALA ResNet (official pporesnetbase); small = tests
   lr: 5.0e-4
   gamma: 0.99

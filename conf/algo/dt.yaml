@@ -4,7 +4,8 @@
 name: dt
 batch_size: 512
 epochs: 50
-precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
+precision: auto      # auto = from the hardware and bf16_validated (see conf/algo/bc.yaml)
+bf16_validated: true # bf16 learns like fp32: benchmarks/bench_precision.py (results/precision.json)
 module:
   _target_: gendgrl.algos.sequence.DT
   num_actions: ${env.num_actions}

@@ -3,7 +3,8 @@
 name: iql
 batch_size: 512   # the paper's table and the official final config (the official grid only tried 256)
 epochs: 100
-precision: 32-true  # bf16-mixed not yet validated against fp32 for this algorithm
+precision: auto      # auto = from the hardware and bf16_validated (see conf/algo/bc.yaml)
+bf16_validated: true # bf16 learns like fp32: benchmarks/bench_precision.py (results/precision.json)
 module:
   _target_: gendgrl.algos.iql.IQL
   num_actions: ${env.num_actions}
@@ -11,6 +12,7 @@ module:
   expectile: 0.8
   max_weight: 100.0         # advantage weights are clipped here
   hidden: 256
+  residual_block: official  # official (gen_dgrl: relu(x) + F(relu(x))) | textbook (x + F(relu(x)))
   encoder: impala           # impala = the paper's IMPALA ResNet for actor, V, Q1, Q2; small = tests
   lr: 5.0e-4                # each of the four Adam optimizers
   gamma: 0.99

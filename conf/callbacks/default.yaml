@@ -1,4 +1,6 @@
 # Order matters: online evaluation logs val/return, then checkpointing and early stopping read it.
+# `callbacks.online_evaluation.every_n_epochs=N` evaluates every N epochs; the best-checkpoint and
+# early-stopping callbacks follow it, so early-stopping patience counts evaluations.
 online_evaluation:
   _target_: gendgrl.callbacks.online_eval.OnlineEvaluation
   game: ${env.game}
@@ -20,6 +22,7 @@ model_checkpoint:
   save_top_k: 1
   save_last: false  # Lightning only refreshes last.ckpt when a best one is saved; see last_checkpoint
   save_on_train_epoch_end: true
+  every_n_epochs: ${oc.select:callbacks.online_evaluation.every_n_epochs,1}  # only epochs that evaluated
 # last.ckpt after every epoch: what `ckpt_path=last` resumes from
 last_checkpoint:
   _target_: lightning.pytorch.callbacks.ModelCheckpoint
@@ -31,11 +34,12 @@ last_checkpoint:
   save_on_train_epoch_end: true
   enable_version_counter: false
 early_stopping:
-  _target_: lightning.pytorch.callbacks.EarlyStopping
+  _target_: gendgrl.callbacks.online_eval.EvaluationEarlyStopping
+  every_n_epochs: ${oc.select:callbacks.online_evaluation.every_n_epochs,1}  # checked at evaluations only
   monitor: val/return
   mode: max
   patience: 10  # the paper's rule: stop when validation return has not improved for 10 evaluations
-  min_delta: 0.0  # the official code used an absolute 0.1 in raw return
+  min_delta: 0.0  # protocol=paper: the official absolute 0.1 in raw return (docs/protocol.md)
   check_on_train_epoch_end: true
   strict: true
 learning_rate_monitor:

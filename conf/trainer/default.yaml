@@ -2,7 +2,7 @@ _target_: lightning.Trainer
 accelerator: cpu
 devices: 1
 max_epochs: ${algo.epochs}
-# per algorithm (algo.precision): bf16-mixed where benchmarks/bench_train.py showed it learns like fp32
+# per algorithm (algo.precision); `auto` is resolved from the hardware at start-up (gendgrl.hardware)
 precision: ${algo.precision}
 deterministic: false
 log_every_n_steps: 50

@@ -1,6 +1,16 @@
 """gendgrl: generalization in offline reinforcement learning (Procgen and WebShop)."""
 
-from omegaconf import OmegaConf
+import os
+import sys
+
+# OpenMP reads its wait policy once, when torch loads it, so this must come before any `import torch`:
+# passive threads sleep at a barrier instead of spinning, which keeps a multi-thread train step from
+# collapsing when another process takes a core (benchmarks/bench_threads.py). A user's own value wins.
+TORCH_LOADED_BEFORE_GENDGRL = "torch" in sys.modules
+if not TORCH_LOADED_BEFORE_GENDGRL:
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from omegaconf import OmegaConf  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -12,7 +12,8 @@ Set the host with `--base-url` or $GENDGRL_DOWNLOAD_URL (a mirror, or a local fo
 
 Each archive is fetched into `<root>/_archives/` as `<name>.part`, resumed with an HTTP Range request after an
 interruption, checked against the server's Content-Length and renamed when complete. Extraction reads it
-through (xz and tar checks); a truncated or corrupt archive is deleted and fetched again.
+through (xz and tar checks, and a plain tar must end with tar's end-of-archive blocks, so one cut at a member
+boundary is caught too); a truncated or corrupt archive is deleted and fetched again.
 Members are written one by one as `<root>/<category>/<game>/<file>`: only regular files whose names are plain
 file names under a game folder are taken (no absolute paths, `..`, links or devices). A game's folder appears
 atomically (extracted into a hidden folder, then renamed), so an existing folder means a finished game.
@@ -37,7 +38,9 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
+from gendgrl.data.episodes import EpisodeError
 from gendgrl.envs.procgen import GAMES
+from gendgrl.utils import current_umask
 
 log = logging.getLogger("gendgrl.download")
 DEFAULT_BASE_URL = "https://dl.fbaipublicfiles.com/DGRL/"
@@ -243,6 +246,20 @@ def _member_game(member: tarfile.TarInfo, games: tuple[str, ...]) -> tuple[str, 
     return None
 
 
+def _check_complete(archive: Path, tar: tarfile.TarFile) -> None:
+    """A plain tar ends with zero blocks after its last member; tarfile stops quietly at a bare EOF, so a
+    tar cut at a member boundary would otherwise read as a smaller, valid archive. (xz checks its own end.)"""
+    if archive.name.endswith(".tar.xz") or not archive.name.endswith(".tar"):
+        return
+    with open(archive, "rb") as f:
+        f.seek(tar.offset)
+        end = f.read(tarfile.BLOCKSIZE)
+    if len(end) < tarfile.BLOCKSIZE or end.count(0) != tarfile.BLOCKSIZE:
+        raise CorruptArchiveError(
+            f"{archive.name} ends after {tar.offset} bytes without tar's end-of-archive marker: truncated"
+        )
+
+
 def extract(
     archive: Path, category_dir: Path, games: tuple[str, ...], overwrite: bool = False
 ) -> dict[str, int]:
@@ -260,11 +277,12 @@ def extract(
                 game, filename = found
                 if game not in staging:
                     staging[game] = Path(tempfile.mkdtemp(dir=category_dir, prefix=f".{game}.partial-"))
-                    os.chmod(staging[game], 0o755)
+                    os.chmod(staging[game], 0o777 & ~current_umask())  # mkdtemp makes it 0700
                     counts[game] = 0
                 with tar.extractfile(member) as src, open(staging[game] / filename, "wb") as dst:
                     shutil.copyfileobj(src, dst, CHUNK)
                 counts[game] += 1
+            _check_complete(archive, tar)
         missing = [g for g in games if g not in staging]
         if missing:
             raise CorruptArchiveError(f"{archive.name} has no episode folder for {missing}")
@@ -358,10 +376,12 @@ def download(
     store_root: str | Path | None = None,
     build_stores: bool = True,
     timeout: float = 60.0,
+    skip_bad: bool = False,
 ) -> dict[str, Path]:
     """Download `category` for `games` (default: all 16) under `root`; returns game -> episode folder."""
     check_category(category)
     games = check_games(games)
+    check_options(root, workers, retries, timeout, store_root)
     base_url = base_url or os.environ.get("GENDGRL_DOWNLOAD_URL", DEFAULT_BASE_URL)
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -388,8 +408,33 @@ def download(
             if store_lib.is_store(target) and not force:
                 continue
             log.info("converting %s -> %s", folder, target)
-            store_lib.convert(folder, target, overwrite=force)
+            try:
+                store_lib.convert(folder, target, overwrite=force, skip_bad=skip_bad, exist_ok=not force)
+            except EpisodeError as exc:  # the archive was complete: the bad file came with it
+                raise DownloadError(
+                    f"{exc}\nThe archive was read completely, so the release itself holds this file. Build "
+                    f"the store without it: rerun with --skip-bad (or `gendgrl-dataset convert {folder} "
+                    f"{target} --skip-bad`); fetching it again needs --force"
+                ) from None
     return folders
+
+
+def check_options(root, workers: int, retries: int, timeout: float, store_root=None) -> None:
+    """Values that would otherwise fail late or obscurely; a clear error before anything is fetched."""
+    if workers < 1:
+        raise ValueError(f"--workers {workers}: must be >= 1")
+    if retries < 0:
+        raise ValueError(f"--retries {retries}: must be >= 0 (extra attempts per archive; 0 = one attempt)")
+    if not timeout > 0:
+        raise ValueError(f"--timeout {timeout}: must be > 0 seconds (the wait for data before a retry)")
+    for flag, folder in (("--root", root), ("--store-root", store_root)):
+        if folder is None:
+            continue
+        for path in (Path(folder), *Path(folder).absolute().parents):
+            if path.exists():
+                if not path.is_dir():
+                    raise ValueError(f"{flag} {folder}: {path} is a file, not a folder; pass a folder")
+                break
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -414,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep-archives", action="store_true", help="keep <root>/_archives after extracting")
     parser.add_argument("--store-root", default=None, help="stores go to <store-root>/<category>/<game>")
     parser.add_argument("--no-store", action="store_true", help="do not convert to EpisodeStores")
+    parser.add_argument("--skip-bad", action="store_true", help="convert without unreadable episode files")
     parser.add_argument("--list", action="store_true", help="list the categories and exit")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -437,6 +483,7 @@ def main(argv: list[str] | None = None) -> int:
             args.store_root,
             not args.no_store,
             args.timeout,
+            args.skip_bad,
         )
     except (ValueError, DownloadError) as exc:
         print(f"gendgrl-download: {exc}", file=sys.stderr)

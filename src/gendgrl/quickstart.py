@@ -3,6 +3,10 @@
     make quickstart                        # = python -m gendgrl.quickstart
     python -m gendgrl.quickstart --transitions 50000 --epochs 10 --out quickstart
     python -m gendgrl.quickstart --checkpoint outputs/ppo/starpilot/levels0-200/seed0/final.pt
+    python -m gendgrl.quickstart --precision 32-true   # what a CPU without AMX / AVX512-BF16 gets from auto
+
+Sized for 10 minutes on 2 CPU cores in fp32 (a CPU with AVX2 only, where `precision: auto` resolves to
+32-true), evaluation included; bf16 on a CPU with AMX is faster still.
 
 1. The behaviour policy: a small PPO checkpoint shipped in `gendgrl/assets/` (trained with this package's own
    command; see assets/README.md), or `--checkpoint` (a `python -m gendgrl.online.ppo` run's final.pt).
@@ -53,25 +57,38 @@ def _random_baseline(game: str, split: procgen.LevelSplit, episodes: int, seed: 
     )
 
 
+# the PPO side (collection, the behaviour policy's evaluation) names precisions its own way
+_PPO_PRECISION = {"auto": "auto", "32-true": "fp32", "bf16-mixed": "bf16"}
+
+
 def run(
     out: Path,
     checkpoint: Path | None = None,
-    transitions: int = 30_000,
-    epochs: int = 8,
+    transitions: int = 16_000,
+    epochs: int = 3,
     eval_episodes: int = 100,
-    val_episodes: int = 20,
+    val_episodes: int = 16,
     seed: int = 0,
     threads: int | None = None,
+    precision: str = "auto",
 ) -> dict[str, Any]:
-    import torch
-
+    from gendgrl import hardware
     from gendgrl.collect import collect
     from gendgrl.online.ppo import load_checkpoint, load_policy
     from gendgrl.train import train
 
-    started = time.time()
-    if threads:
-        torch.set_num_threads(threads)
+    started, cpu_started = time.time(), time.process_time()
+    if precision not in _PPO_PRECISION:
+        raise ValueError(f"unknown precision {precision!r}; choose one of {', '.join(_PPO_PRECISION)}")
+    bc_validated = bool(_compose("train", ["algo=bc"]).algo.bf16_validated)
+    resolved = hardware.resolve_precision(precision, "cpu", bf16_validated=bc_validated)
+    thread_choice = hardware.resolve_threads(threads)
+    hardware.apply_threads(thread_choice)
+    print(
+        f"[0/4] {hardware.cpu_info().summary()}: precision {resolved.resolved} ({resolved.reason}); "
+        f"torch threads {thread_choice.resolved} ({thread_choice.reason})"
+    )
+    stage_seconds: dict[str, float] = {}
     checkpoint = Path(checkpoint) if checkpoint else shipped_checkpoint()
     meta = load_checkpoint(checkpoint)
     game = meta["game"]
@@ -96,9 +113,11 @@ def run(
                 f"seed={seed}",
                 "overwrite=true",
                 "num_envs=32",
+                f"precision={_PPO_PRECISION[precision]}",
             ],
         )
     )
+    stage_seconds["collect"] = time.time() - started
     train_levels = procgen.LevelSplit("train", 0, 200)
     random_train = _random_baseline(game, train_levels, eval_episodes, seed)
 
@@ -120,15 +139,21 @@ def run(
         # actions of its imitation score about half its return on starpilot
         "algo.module.action_selection=sample",
         "++overwrite=true",  # `++`: add the key or override it
+        f"algo.precision={precision}",
     ]
-    if threads:
+    if threads:  # else train() resolves the same default itself, and records why
         overrides.append(f"++threads={threads}")
+    mark = time.time()
     bc = train(_compose("train", overrides))
+    stage_seconds["train_and_evaluate_bc"] = time.time() - mark
+    mark = time.time()
     test_levels = procgen.LevelSplit("test", 250, None)
     random_test = _random_baseline(game, test_levels, eval_episodes, seed + 1)
-    behaviour = load_policy(checkpoint, game, seed=seed)  # the online policy itself, for comparison
+    # the online policy itself, for comparison
+    behaviour = load_policy(checkpoint, game, precision=_PPO_PRECISION[precision], seed=seed)
     behaviour_train = procgen.evaluate(behaviour, game, train_levels, eval_episodes, num_envs=32, seed=seed)
     behaviour_test = procgen.evaluate(behaviour, game, test_levels, eval_episodes, num_envs=32, seed=seed + 1)
+    stage_seconds["evaluate_baselines"] = time.time() - mark
 
     print("[4/4] results")
     rows = {
@@ -154,6 +179,12 @@ def run(
             "results": str(out / "bc" / "results.json"),
         },
         "seconds": time.time() - started,
+        "stage_seconds": stage_seconds,
+        # CPU time of this process: what the run costs on a busy machine, where wall time includes waiting
+        "cpu_seconds": time.process_time() - cpu_started,
+        "machine": hardware.machine_description(precision=resolved.resolved),
+        "precision": resolved.to_dict(),
+        "threads": thread_choice.to_dict(),
     }
     _print_table(game, rows)
     summary["plot"] = str(_plot(out / "quickstart.png", game, rows))
@@ -165,7 +196,7 @@ def run(
         f"behaviour data mean return {collection['mean_return']:.2f} "
         f"vs random policy {random_train.mean:.2f} "
         f"on the same levels ({'better' if better else 'NOT better'}); plot: {summary['plot']}; "
-        f"total {summary['seconds'] / 60:.1f} min"
+        f"total {summary['seconds'] / 60:.1f} min ({summary['cpu_seconds'] / 60:.1f} min of CPU time)"
     )
     return summary
 
@@ -213,13 +244,23 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--out", default="outputs/quickstart", help="folder for data, runs, table and plot")
     parser.add_argument("--checkpoint", default=None, help="behaviour policy (default: the shipped one)")
-    parser.add_argument("--transitions", type=int, default=30_000, help="dataset size")
-    parser.add_argument("--epochs", type=int, default=8, help="BC epochs at most (early stopping on val)")
+    parser.add_argument(
+        "--transitions", type=int, default=16_000, help="dataset size (running episodes then finish: ~20k)"
+    )
+    parser.add_argument("--epochs", type=int, default=3, help="BC epochs at most (early stopping on val)")
     parser.add_argument(
         "--eval-episodes", type=int, default=100, help="episodes per split in the final table"
     )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (1 helps on a busy machine)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch threads (default: the CPUs this process may use)"
+    )
+    parser.add_argument(
+        "--precision",
+        default="auto",
+        choices=sorted(_PPO_PRECISION),
+        help="auto = bf16 only on a CPU with AMX / AVX512-BF16, else 32-true",
+    )
     args = parser.parse_args(argv)
     run(
         Path(args.out),
@@ -229,6 +270,7 @@ def main(argv: list[str] | None = None) -> None:
         args.eval_episodes,
         seed=args.seed,
         threads=args.threads,
+        precision=args.precision,
     )
 
 

@@ -19,39 +19,61 @@ from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import gendgrl
+from gendgrl import hardware, runs
+from gendgrl.callbacks import preemption
+from gendgrl.callbacks.preemption import Preempted
 from gendgrl.envs import procgen
+from gendgrl.runs import ConfigError
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, seed_everything
 
 log = logging.getLogger(__name__)
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-SUPPORTED_ENVS = ("procgen",)
-
-
-class ConfigError(ValueError):
-    pass
+SUPPORTED_ENVS = ("procgen", "webshop")
 
 
 def validate(cfg: DictConfig) -> type:
     """Everything that can be checked without loading data; returns the algorithm class."""
     if cfg.env.name not in SUPPORTED_ENVS:
         raise ConfigError(f"unknown env {cfg.env.name!r}; valid choices: {', '.join(SUPPORTED_ENVS)}")
-    procgen.check_game(cfg.env.game)
-    if cfg.env.normalization not in procgen.NORMALIZATION:
-        raise ConfigError(
-            f"unknown env.normalization {cfg.env.normalization!r}; valid: {', '.join(procgen.NORMALIZATION)}"
-        )
-    algo_cls = get_class(cfg.algo.module._target_)
+    if cfg.env.name == "procgen":
+        procgen.check_game(cfg.env.game)
+        if cfg.env.normalization not in procgen.NORMALIZATION:
+            valid = ", ".join(procgen.NORMALIZATION)
+            raise ConfigError(f"unknown env.normalization {cfg.env.normalization!r}; valid: {valid}")
+    algo_cls = get_class(module_config(cfg)._target_)
     if cfg.env.name not in algo_cls.supported_envs:
         raise ConfigError(
             f"algorithm {cfg.algo.name!r} does not support env {cfg.env.name!r} "
             f"(it supports: {', '.join(algo_cls.supported_envs)})"
+        )
+    webshop_data = str(cfg.dataset.get("_target_", "")).endswith("WebShopDataModule")
+    if webshop_data != (cfg.env.name == "webshop"):
+        raise ConfigError(
+            f"dataset {cfg.dataset.name!r} is {'a' if webshop_data else 'not a'} WebShop dataset but env "
+            f"is {cfg.env.name!r}: pair env=webshop with dataset=webshop_*, Procgen datasets with env=procgen"
         )
     for split in cfg.final_eval.splits:
         if split not in cfg.env.splits:
             raise ConfigError(f"final_eval.splits has {split!r}; env.splits defines {list(cfg.env.splits)}")
     if cfg.final_eval.checkpoint not in ("best", "last"):
         raise ConfigError("final_eval.checkpoint must be 'best' or 'last'")
+    runs.check_run_config(cfg)  # seed, final_eval counts, epochs, distribution mode, overwrite, signals
     return algo_cls
+
+
+def module_config(cfg: DictConfig) -> DictConfig:
+    """The algorithm's LightningModule config: `algo.module`, or on WebShop the text model's
+    `algo.webshop_module` (set by conf/algo_env/<algo>_webshop.yaml)."""
+    if cfg.env.name != "webshop":
+        return cfg.algo.module
+    if cfg.algo.get("webshop_module") is None:
+        raise ConfigError(
+            f"algorithm {cfg.algo.name!r} does not support env 'webshop' (it supports: bc, bcq, cql). As in "
+            "the paper, sequence models (dt, bct) are left out: one WebShop state is up to 512 tokens, so a "
+            "causal transformer's context cannot hold several (state, action) pairs; IQL needs a fixed "
+            "action space"
+        )
+    return cfg.algo.webshop_module
 
 
 def _resume_path(cfg: DictConfig, out: Path) -> str | None:
@@ -60,16 +82,18 @@ def _resume_path(cfg: DictConfig, out: Path) -> str | None:
     if cfg.ckpt_path == "last":
         last = out / "checkpoints" / "last.ckpt"
         if last.exists():
-            return str(last)
+            return runs.check_checkpoint(last)
         log.warning("ckpt_path=last but %s does not exist: starting from scratch", last)
         return None
-    if not Path(cfg.ckpt_path).exists():
-        raise ConfigError(f"ckpt_path {cfg.ckpt_path} does not exist")
-    return str(cfg.ckpt_path)
+    return runs.check_checkpoint(cfg.ckpt_path)
 
 
 def evaluate_splits(module: Any, cfg: DictConfig, splits: list[str], episodes: int) -> dict[str, Any]:
     """Roll `module` out on each split; per-episode returns, lengths and levels, raw and normalized means."""
+    if cfg.env.name == "webshop":  # every goal of each split once: score, success rate (gendgrl.envs.webshop)
+        from gendgrl.envs.webshop.factory import evaluate_splits as evaluate_goal_splits
+
+        return evaluate_goal_splits(module, OmegaConf.to_container(cfg.env, resolve=True), splits, cfg.seed)
     results = {}
     for i, name in enumerate(splits):
         split = procgen.LevelSplit.from_config(dict(cfg.env.splits[name]))
@@ -110,8 +134,13 @@ def generalization_gap(splits: dict[str, Any]) -> dict[str, float] | None:
 
 def train(cfg: DictConfig) -> dict[str, Any]:
     algo_cls = validate(cfg)
+    precision, threads = resolve_hardware(cfg)  # before any data is loaded: a bad value fails here
     out = Path(cfg.paths.output_dir)
     results_path = out / "results.json"
+    if cfg.get("overwrite", False):
+        if cfg.ckpt_path is not None:
+            raise ConfigError("overwrite=true starts the run again, ckpt_path resumes one: pass only one")
+        runs.clean_run_folder(out)  # old checkpoints, TensorBoard events and results go
     if results_path.exists():
         if cfg.ckpt_path == "last":
             log.info("%s exists: the run is complete", results_path)
@@ -128,31 +157,37 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 f"{out}/checkpoints already has checkpoints: pass ckpt_path=last to resume, "
                 "or overwrite=true to start again"
             )
-        for old in (out / "checkpoints").glob("*.ckpt"):
-            old.unlink()
 
     datamodule = instantiate(cfg.dataset, batch_kind=algo_cls.batch_kind, _convert_="all")
     datamodule.check_available()  # before the model, the env or any data
+    if cfg.env.name == "procgen":
+        datamodule.setup()  # converts a raw folder on first use; the store's game must be env.game
+        runs.check_store_game(datamodule, cfg)
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / "config_resolved.yaml", OmegaConf.to_yaml(cfg, resolve=True).encode())
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
+    hardware.apply_threads(threads)
     seed_everything(cfg.seed)
 
-    module = instantiate(cfg.algo.module, _convert_="all")
+    module = instantiate(module_config(cfg), _convert_="all")
     if hasattr(module, "configure_from_data"):
         datamodule.setup()
         module.configure_from_data(datamodule)
     callbacks = [instantiate(c, _convert_="all") for c in cfg.callbacks.values() if c is not None]
+    callbacks += runs.training_callbacks(cfg, out)  # preemption, exact-resume RNG, NaN/inf-loss stop
     loggers = [instantiate(lg, _convert_="all") for lg in cfg.logger.values() if lg is not None]
     trainer: L.Trainer = instantiate(
-        cfg.trainer, callbacks=callbacks, logger=loggers or False, _convert_="all"
+        cfg.trainer,
+        precision=precision.resolved,
+        callbacks=callbacks,
+        logger=loggers or False,
+        _convert_="all",
     )
     for lg in loggers:
-        lg.log_hyperparams(_flat(OmegaConf.to_container(cfg, resolve=True)))
+        resolved = {"resolved": _hardware_record(precision, threads)}  # what `auto` / null became
+        lg.log_hyperparams(_flat({**OmegaConf.to_container(cfg, resolve=True), **resolved}))
 
-    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    preemption.fit(trainer, module, datamodule=datamodule, ckpt_path=ckpt_path)  # Preempted on a signal
 
     checkpoint = trainer.checkpoint_callback  # the first ModelCheckpoint: best by val/return
     last = out / "checkpoints" / "last.ckpt"
@@ -168,14 +203,15 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "schema_version": 1,
         "package_version": gendgrl.__version__,
         "algo": cfg.algo.name,
-        "env": {"name": cfg.env.name, "game": cfg.env.game, "distribution_mode": cfg.env.distribution_mode},
+        "env": _env_record(cfg),
         "dataset": {
             "name": cfg.dataset.name,
             "store_dir": str(datamodule.store_dir),
             **datamodule.statistics(),
         },
         "seed": cfg.seed,
-        "normalization": cfg.env.normalization,
+        "protocol": OmegaConf.select(cfg, "protocol.name", default="default"),  # docs/protocol.md
+        "normalization": cfg.env.get("normalization", "webshop_reward"),  # WebShop: reward in [0, 1]
         "checkpoint": {
             "path": str(Path(chosen).relative_to(out)) if Path(chosen).is_relative_to(out) else chosen,
             "selected_by": checkpoint.monitor if cfg.final_eval.checkpoint == "best" else "last",
@@ -183,6 +219,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             "global_step": int(state.get("global_step", -1)),
             "val_return": _float_or_none(checkpoint.best_model_score),
         },
+        **_hardware_record(precision, threads),
         "epochs_trained": trainer.current_epoch,
         "stopped_early": bool(getattr(trainer.early_stopping_callback, "stopped_epoch", 0)),
         "splits": splits,
@@ -194,6 +231,42 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         lg.finalize("success")
     _print_summary(results)
     return results
+
+
+def resolve_hardware(cfg: DictConfig) -> tuple[hardware.PrecisionChoice, hardware.ThreadChoice]:
+    """`trainer.precision` (= `algo.precision`; `auto` = from the hardware) and `threads` (null = from the
+    CPU affinity / cgroup quota), resolved once; both are logged and recorded in results.json."""
+    try:
+        precision = hardware.resolve_precision(
+            str(cfg.trainer.precision),
+            accelerator=str(cfg.trainer.accelerator),
+            bf16_validated=bool(cfg.algo.get("bf16_validated", False)),
+        )
+        threads = hardware.resolve_threads(cfg.get("threads"))
+    except hardware.HardwareConfigError as err:
+        raise ConfigError(f"{err} (trainer.precision / algo.precision, threads)") from err
+    message = (
+        f"precision {precision.resolved} (requested {precision.requested}: {precision.reason}); "
+        f"torch threads {threads.resolved} ({threads.reason}); "
+        f"OpenMP wait policy {hardware.omp_wait_policy()}"
+    )
+    log.info(message)
+    if not logging.getLogger().handlers:  # train() called without Hydra's logging (the quickstart, tests)
+        print(message, flush=True)
+    return precision, threads
+
+
+def _hardware_record(precision: hardware.PrecisionChoice, threads: hardware.ThreadChoice) -> dict[str, Any]:
+    return {"precision": precision.to_dict(), "threads": threads.to_dict()}
+
+
+def _env_record(cfg: DictConfig) -> dict[str, Any]:
+    if cfg.env.name == "webshop":  # "game" names the env so gendgrl-report groups WebShop runs too
+        from gendgrl.envs.webshop.factory import describe, make_shop
+
+        env = OmegaConf.to_container(cfg.env, resolve=True)
+        return {"name": "webshop", "game": "webshop", "shop": describe(make_shop(env), env)}
+    return {"name": cfg.env.name, "game": cfg.env.game, "distribution_mode": cfg.env.distribution_mode}
 
 
 def _float_or_none(x: Any) -> float | None:
@@ -216,10 +289,13 @@ def _print_summary(results: dict[str, Any]) -> None:
     from rich.table import Table
 
     table = Table(title=f"{results['algo']} on {results['env']['game']} ({results['dataset']['name']})")
-    for col in ("split", "episodes", "return", "normalized"):
+    webshop = results["env"]["name"] == "webshop"  # mean = score (reward x 100), normalized = mean reward
+    columns = ("split", "episodes", "score", "mean reward", "success %") if webshop else ()
+    for col in columns or ("split", "episodes", "return", "normalized"):
         table.add_column(col)
     for name, s in results["splits"].items():
-        table.add_row(name, str(len(s["returns"])), f"{s['mean']:.2f}", f"{s['normalized_mean']:.3f}")
+        row = [name, str(len(s["returns"])), f"{s['mean']:.2f}", f"{s['normalized_mean']:.3f}"]
+        table.add_row(*row, *([f"{s['success_rate']:.1f}"] if webshop else []))
     Console().print(table)
     if results["generalization_gap"]:
         gap = results["generalization_gap"]
@@ -230,7 +306,14 @@ def _print_summary(results: dict[str, Any]) -> None:
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")
 def main(cfg: DictConfig) -> float | None:
-    results = train(cfg)
+    try:
+        results = train(cfg)
+    except Preempted as exc:  # a checkpoint was saved; a non-zero exit tells the scheduler
+        log.error("%s", exc)
+        raise SystemExit(exc.exit_code) from None
+    except runs.USER_ERRORS as exc:  # bad input or a NaN loss: one line that names it, no traceback
+        log.error("%s: %s", type(exc).__name__, exc)
+        raise SystemExit(2) from None
     val = results["splits"].get("val")
     return val["normalized_mean"] if val else None  # what a Hydra sweeper optimizes
 

@@ -1,4 +1,9 @@
-"""Small shared helpers: atomic file writes and seeding."""
+"""Small shared helpers: atomic file writes and seeding.
+
+Atomic writes go through a temporary file (``tempfile.mkstemp`` creates it 0600) renamed into place; the
+result gets the mode a plain ``open()`` would give it, ``0666 & ~umask`` (0644 under the usual 022), so a
+group on a shared cluster can read results, configs and stores.
+"""
 
 from __future__ import annotations
 
@@ -12,12 +17,32 @@ from typing import Any
 import numpy as np
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where /proc allows (os.umask sets it to read it)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def new_file_mode() -> int:
+    """The mode `open()` gives a new file: 0666 minus the umask."""
+    return 0o666 & ~current_umask()
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write `data` to `path` so that readers see either the old file or the whole new one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, new_file_mode())  # mkstemp's 0600 would hide the file from the group
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

@@ -2,6 +2,7 @@
 with the original's cleaning rules and says clearly what is wrong with a bad file."""
 
 import json
+import tracemalloc
 from collections import Counter
 
 import pytest
@@ -10,7 +11,9 @@ from gendgrl.envs.webshop import CatalogueError, load_catalogue, write_catalogue
 from gendgrl.envs.webshop.catalogue import (
     ATTRIBUTES_FILE,
     HUMAN_INSTRUCTIONS_FILE,
+    MINIMAL_KEYS,
     PRODUCTS_FILE,
+    clean_product,
     iter_json_array,
     iter_json_object,
     parse_pricing,
@@ -153,3 +156,39 @@ def test_default_catalogue_is_generated_once_into_the_cache(tmp_path, monkeypatc
     mtime = (path / PRODUCTS_FILE).stat().st_mtime_ns
     assert default_catalogue_dir(num_products=60) == path
     assert (path / PRODUCTS_FILE).stat().st_mtime_ns == mtime
+
+
+def test_streamed_products_equal_products_cleaned_in_one_go(catalogue_dir):
+    raw = json.loads((catalogue_dir / PRODUCTS_FILE).read_text())
+    attributes = json.loads((catalogue_dir / ATTRIBUTES_FILE).read_text())
+    human = json.loads((catalogue_dir / HUMAN_INSTRUCTIONS_FILE).read_text())
+    expected, seen = [], set()
+    for r in raw:
+        if r["asin"] != "nan" and len(r["asin"]) <= 10 and r["asin"] not in seen:
+            seen.add(r["asin"])
+            p = clean_product(r, attributes.get(r["asin"]), human.get(r["asin"]))
+            expected.append({k: p[k] for k in MINIMAL_KEYS if k in p})
+    products = load_catalogue(catalogue_dir).products
+    assert products == expected
+    assert [list(p) for p in products] == [list(p) for p in expected]  # key order too
+    full = load_catalogue(catalogue_dir, minimal=False).products
+    assert all("list_price" not in p and "average_rating" in p for p in full)  # dropped vs kept raw fields
+
+
+def test_the_loader_never_holds_the_raw_records(tmp_path):
+    """Records carrying 40 KB each of what the loader drops: 40 MB of raw JSON, a few MB at the peak."""
+    bulky = "x" * 40_000
+    products = [{"asin": f"B{i:09d}", "name": f"Mug {i}", "category": "furniture", "query": "mug",
+                 "product_category": "Home › Mugs", "pricing": "$5.00",
+                 "product_information": {"Notes": bulky}} for i in range(1000)]  # fmt: skip
+    human = {"B000000007": [{"instruction": "a mug"}]}
+    directory = _write_catalogue_files(tmp_path / "c", products, human=human)
+    assert (directory / PRODUCTS_FILE).stat().st_size > 40e6
+    tracemalloc.start()
+    try:
+        catalogue = load_catalogue(directory)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert len(catalogue) == 1000 and catalogue.by_asin["B000000007"]["instructions"] == human["B000000007"]
+    assert peak < 12e6, f"peak {peak / 1e6:.1f} MB: raw records are being kept"

@@ -120,16 +120,16 @@ def test_search_ranks_ties_in_index_order_and_caches_the_index(tmp_path):
     ]
     engine = BM25Search.build(products, cache_dir=tmp_path)
     hits = engine.search("green tea", k=10)
-    assert hits == ["B0D", "B0A", "B0C"]  # B0A and B0C tie: index order, as Lucene
+    assert hits == ["B0D", "B0A", "B0C"]  # B0A and B0C tie: by ASIN, as Anserini
     assert engine.search("tea", k=1) == ["B0A"]  # the tie at the k-th place is broken the same way
     assert engine.search("Teas") == ["B0A", "B0C", "B0D"] and engine.search("coffees") == [
         "B0B"
     ]  # Porter stems
-    assert len(list(tmp_path.glob("bm25s-*"))) == 1
+    assert len(list(tmp_path.glob("lucene-bm25-*"))) == 1
     again = BM25Search.build(products, cache_dir=tmp_path)  # loads the saved index
     assert again.key == engine.key and again.search("green tea", k=10) == hits
     changed = BM25Search.build(products[:3], cache_dir=tmp_path)
-    assert changed.key != engine.key and len(list(tmp_path.glob("bm25s-*"))) == 2
+    assert changed.key != engine.key and len(list(tmp_path.glob("lucene-bm25-*"))) == 2
 
 
 def test_shop_describes_what_results_depend_on(shop):

@@ -7,15 +7,33 @@ An algorithm subclass defines only what differs (d3rlpy-style): its networks, `c
 
 from __future__ import annotations
 
+import functools
 from typing import Any, ClassVar
 
 import lightning as L
 import numpy as np
 import torch
+import torch.nn.functional as F
+from torch import nn
 
-from gendgrl.models.impala import frames_to_float
+from gendgrl.models.impala import architecture_record, frames_to_float, restore_architecture
 
 ACTION_SELECTION = ("greedy", "sample", "epsilon_greedy")
+
+
+def _linear_in_fp32(layer: nn.Linear, x: torch.Tensor) -> torch.Tensor:
+    with torch.autocast(x.device.type, enabled=False):
+        bias = None if layer.bias is None else layer.bias.float()
+        return F.linear(x.float(), layer.weight.float(), bias)
+
+
+def keep_scores_fp32(module: nn.Module, num_actions: int) -> None:
+    """Under autocast, run every Linear layer with `num_actions` outputs (Q-value and logit heads, whose
+    argmax is the greedy action) in fp32: bf16 keeps 8 mantissa bits, so close Q-values would tie or swap.
+    The weights and the state dict are unchanged; only the layer's forward is replaced."""
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear) and layer.out_features == num_actions:
+            layer.forward = functools.partial(_linear_in_fp32, layer)
 
 
 def select_actions(
@@ -83,6 +101,14 @@ class OfflineAlgorithm(L.LightningModule):
     def setup(self, stage: str) -> None:
         if self.channels_last:
             self.to(memory_format=torch.channels_last)
+        keep_scores_fp32(self, self.num_actions)
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        # the residual-block variant changes the function but not the weights: it travels with them
+        checkpoint["gendgrl_architecture"] = architecture_record(self)
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        restore_architecture(self, checkpoint.get("gendgrl_architecture"), "this Lightning checkpoint")
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         losses = self.compute_loss(batch)
@@ -103,7 +129,8 @@ class OfflineAlgorithm(L.LightningModule):
         self._action_rng.manual_seed(int(seed))
 
     def bf16_inference(self) -> bool:
-        """Roll out in bf16 when training runs in bf16 (batched inference is ~2x faster on CPUs with AMX)."""
+        """Roll out in bf16 when training runs in bf16 (batched inference is ~2x faster on CPUs with AMX). The
+        trainer's precision is the one `precision: auto` resolved from the hardware (gendgrl.hardware)."""
         trainer = self._trainer
         return trainer is not None and str(trainer.precision).startswith("bf16")
 

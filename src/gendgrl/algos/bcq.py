@@ -24,11 +24,17 @@ MASKED = -1e8  # the official code's "minus infinity" for disallowed actions
 class ImpalaTrunk(nn.Module):
     """The official `bcqresnetbase` trunk: IMPALA stages [16, 32, 32], a ReLU after each, flattened (2048)."""
 
-    def __init__(self, in_channels: int = 3, channels: tuple[int, ...] = (16, 32, 32), image_size: int = 64):
+    def __init__(
+        self,
+        in_channels: int = 3,
+        channels: tuple[int, ...] = (16, 32, 32),
+        image_size: int = 64,
+        residual_block: str = "official",
+    ):
         super().__init__()
         stages, c = [], in_channels
         for out in channels:
-            stages += [ConvSequence(c, out), nn.ReLU()]
+            stages += [ConvSequence(c, out, residual_block), nn.ReLU()]
             c = out
         self.stages = nn.Sequential(*stages)
         self.out_features = c * math.ceil(image_size / 2 ** len(channels)) ** 2
@@ -48,9 +54,14 @@ def mlp_head(features: int, hidden: int, outputs: int) -> nn.Module:
 class BCQNetwork(nn.Module):
     """A shared trunk, then a Q head and an imitation head G (each Linear -> ReLU -> Linear)."""
 
-    def __init__(self, num_actions: int, hidden: int = 256, encoder: str = "impala"):
+    def __init__(
+        self, num_actions: int, hidden: int = 256, encoder: str = "impala", residual_block: str = "official"
+    ):
         super().__init__()
-        self.trunk = ImpalaTrunk() if encoder == "impala" else SmallEncoder(hidden=hidden)
+        if encoder == "impala":
+            self.trunk = ImpalaTrunk(residual_block=residual_block)
+        else:
+            self.trunk = SmallEncoder(hidden=hidden)
         features = self.trunk.out_features
         self.q_head = mlp_head(features, hidden, num_actions)
         self.imitation_head = mlp_head(features, hidden, num_actions)
@@ -70,7 +81,7 @@ class BCQ(QLearningAlgorithm):
                 f"threshold must be in [0, 1), so the likeliest action stays allowed (got {threshold})"
             )
         self.threshold = threshold
-        self.network = BCQNetwork(self.num_actions, self.hidden, self.encoder_kind)
+        self.network = BCQNetwork(self.num_actions, self.hidden, self.encoder_kind, self.residual_block)
         self.add_target("network")
 
     def restrict(self, q: torch.Tensor, imitation_logits: torch.Tensor) -> torch.Tensor:

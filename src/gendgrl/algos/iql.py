@@ -32,7 +32,7 @@ class IQL(QLearningAlgorithm):
         self.automatic_optimization = False
 
         def network(outputs: int, gain: float = 1.0) -> nn.Module:
-            encoder = make_encoder(self.encoder_kind, self.hidden)
+            encoder = make_encoder(self.encoder_kind, self.hidden, self.residual_block)
             return nn.Sequential(encoder, linear_head(self.hidden, outputs, gain))
 
         self.actor = network(self.num_actions, gain=0.01)  # the official Categorical head's init

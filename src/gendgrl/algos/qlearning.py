@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from gendgrl.algos.base import OfflineAlgorithm
-from gendgrl.models.impala import ImpalaEncoder, linear_head
+from gendgrl.models.impala import ImpalaEncoder, check_residual_block, linear_head
 
 TARGET_UPDATES = ("hard", "polyak")
 ENCODERS = ("impala", "small")
@@ -38,10 +38,10 @@ class SmallEncoder(nn.Module):
         return torch.relu(self.fc(torch.relu(self.conv(x)).flatten(1)))
 
 
-def make_encoder(kind: str, hidden: int) -> nn.Module:
+def make_encoder(kind: str, hidden: int, residual_block: str = "official") -> nn.Module:
     """Frames (B, 3, 64, 64) -> features (B, hidden): "impala" (the paper's network) or "small" (tests)."""
     if kind == "impala":
-        return ImpalaEncoder(hidden=hidden)
+        return ImpalaEncoder(hidden=hidden, residual_block=residual_block)
     if kind == "small":
         return SmallEncoder(hidden=hidden)
     raise ValueError(f"unknown encoder {kind!r}; choose one of {ENCODERS}")
@@ -63,6 +63,7 @@ class QLearningAlgorithm(OfflineAlgorithm):
         tau: float = 0.005,
         encoder: str = "impala",
         hidden: int = 256,
+        residual_block: str = "official",
         **kwargs: Any,
     ):
         super().__init__(**kwargs)
@@ -72,7 +73,7 @@ class QLearningAlgorithm(OfflineAlgorithm):
             raise ValueError(f"target_update_freq must be >= 1 (got {target_update_freq})")
         if target_update == "polyak" and not 0.0 < tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1] for polyak updates (got {tau})")
-        if encoder not in ENCODERS:
+        if encoder is not None and encoder not in ENCODERS:  # None: the subclass builds its own (WebShop)
             raise ValueError(f"unknown encoder {encoder!r}; choose one of {ENCODERS}")
         self.gamma = gamma
         self.target_update = target_update
@@ -80,6 +81,7 @@ class QLearningAlgorithm(OfflineAlgorithm):
         self.tau = tau
         self.encoder_kind = encoder
         self.hidden = hidden
+        self.residual_block = check_residual_block(residual_block)  # IMPALA trunks (gendgrl.models.impala)
         self._target_of: dict[str, str] = {}  # online submodule name -> its target's name
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
 
@@ -129,7 +131,7 @@ class DoubleDQN(QLearningAlgorithm):
         super().__init__(**kwargs)
         self.save_hyperparameters()
         # the paper's network: IMPALA trunk (fc to `hidden`) + a linear Q head (official `pporesnetbase`)
-        encoder = make_encoder(self.encoder_kind, self.hidden)
+        encoder = make_encoder(self.encoder_kind, self.hidden, self.residual_block)
         self.q = nn.Sequential(encoder, linear_head(self.hidden, self.num_actions))
         self.add_target("q")
 

@@ -1,22 +1,119 @@
 """Online evaluation during offline training: validation rollouts drive checkpointing and early stopping.
 
-Runs at the end of every `every_n_epochs`-th training epoch; logs `val/return` and `val/normalized_return`.
+`PeriodicEvaluation` is the environment-independent part: every `every_n_epochs`-th training epoch it asks
+`evaluate()` for metrics and logs them. `OnlineEvaluation` rolls a Procgen policy out on validation levels and
+logs `val/return` and `val/normalized_return`; an evaluation callback for another environment subclasses
+`PeriodicEvaluation` the same way.
+
 Lightning's `ModelCheckpoint` and `EarlyStopping` (conf/callbacks) monitor `val/return`: Lightning runs those
-monitoring callbacks after the others in `on_train_epoch_end`, so they see this epoch's value. To evaluate
-every N optimizer steps instead, set the DataModule's `steps_per_epoch: N` so that an "epoch" is N steps.
+monitoring callbacks after the others in `on_train_epoch_end`, so they see this epoch's value. They must look
+only at epochs that evaluated (between evaluations `val/return` is missing or stale), so both take the same
+`every_n_epochs` (`ModelCheckpoint(every_n_epochs=N)`, `EvaluationEarlyStopping(every_n_epochs=N)`; the
+default callbacks interpolate it), which makes early-stopping patience count evaluations; `setup` refuses a
+mismatch. To evaluate every N optimizer steps instead, set the DataModule's `steps_per_epoch: N`.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import lightning as L
 import numpy as np
+from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 
 from gendgrl.envs import procgen
 
 
-class OnlineEvaluation(L.Callback):
+def _check_interval(every_n_epochs: int) -> int:
+    if int(every_n_epochs) < 1:
+        raise ValueError(f"every_n_epochs must be >= 1 (got {every_n_epochs})")
+    return int(every_n_epochs)
+
+
+def evaluates_at(epoch: int, every_n_epochs: int) -> bool:
+    """Whether the epoch (0-based) ends with an evaluation: epochs N-1, 2N-1, ..."""
+    return (epoch + 1) % every_n_epochs == 0
+
+
+class PeriodicEvaluation(L.Callback):
+    """Evaluate the policy at the end of every `every_n_epochs`-th training epoch and log the metrics."""
+
+    #: metric names `evaluate` returns (what checkpointing / early stopping may monitor)
+    metrics: ClassVar[tuple[str, ...]] = ()
+    #: the metric shown in the progress bar
+    prog_bar_metric: ClassVar[str | None] = None
+
+    def __init__(self, every_n_epochs: int = 1):
+        self.every_n_epochs = _check_interval(every_n_epochs)
+
+    def evaluate(self, pl_module: L.LightningModule, epoch: int) -> dict[str, float]:
+        raise NotImplementedError
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        """Refuse monitors of our metrics that would read them at other epochs than ours."""
+        for cb in trainer.callbacks:
+            if getattr(cb, "monitor", None) not in self.metrics:
+                continue
+            interval = _monitor_interval(cb)
+            if interval != self.every_n_epochs:
+                name = type(cb).__name__
+                hint = (
+                    "use gendgrl.callbacks.online_eval.EvaluationEarlyStopping"
+                    if isinstance(cb, EarlyStopping) and not isinstance(cb, EvaluationEarlyStopping)
+                    else f"set its every_n_epochs={self.every_n_epochs}"
+                )
+                raise ValueError(
+                    f"{name}(monitor={cb.monitor!r}) checks every {interval} epoch(s) but {cb.monitor} is "
+                    f"evaluated every {self.every_n_epochs}: {hint}"
+                )
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        epoch = trainer.current_epoch
+        if not evaluates_at(epoch, self.every_n_epochs):
+            return
+        for name, value in self.evaluate(pl_module, epoch).items():
+            # Logged from the callback so ModelCheckpoint/EarlyStopping see it in this same hook.
+            pl_module.log(name, value, on_epoch=True, prog_bar=name == self.prog_bar_metric)
+
+
+def _monitor_interval(callback: L.Callback) -> int | None:
+    """Every how many epochs a ModelCheckpoint / EarlyStopping reads its monitor (None: unknown)."""
+    if isinstance(callback, EvaluationEarlyStopping):
+        return callback.every_n_epochs
+    if isinstance(callback, EarlyStopping):
+        return 1
+    if isinstance(callback, ModelCheckpoint):
+        return callback.every_n_epochs
+    return None
+
+
+class EvaluationEarlyStopping(EarlyStopping):
+    """Lightning's `EarlyStopping`, checked only at epochs that evaluated, so `patience` counts evaluations.
+
+    The paper: stop when validation return has not improved for 10 evaluations (the official code checked
+    only at its evaluation epochs too, with an absolute `min_delta` of 0.1 in raw return).
+    """
+
+    def __init__(self, *args: Any, every_n_epochs: int = 1, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.every_n_epochs = _check_interval(every_n_epochs)
+
+    @property
+    def state_key(self) -> str:
+        # Lightning's EarlyStopping key: a run checkpointed with the plain callback resumes its patience
+        return f"EarlyStopping{repr({'monitor': self.monitor, 'mode': self.mode})}"
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if evaluates_at(trainer.current_epoch, self.every_n_epochs):
+            super().on_train_epoch_end(trainer, pl_module)
+
+
+class OnlineEvaluation(PeriodicEvaluation):
+    """Procgen: `episodes` rollouts on the validation levels; logs `val/return`, `val/normalized_return`."""
+
+    metrics = ("val/return", "val/normalized_return")
+    prog_bar_metric = "val/return"
+
     def __init__(
         self,
         game: str,
@@ -31,13 +128,13 @@ class OnlineEvaluation(L.Callback):
         fixed_levels: bool = True,
         progress: bool = False,
     ):
+        super().__init__(every_n_epochs)
         procgen.check_game(game)
         self.game = game
         self.split = procgen.LevelSplit.from_config(dict(split))
         self.episodes = episodes
         self.num_envs = num_envs
         self.seed = seed
-        self.every_n_epochs = every_n_epochs
         self.distribution_mode = distribution_mode
         self.normalization = normalization
         self.max_episode_steps = max_episode_steps
@@ -45,7 +142,7 @@ class OnlineEvaluation(L.Callback):
         self.fixed_levels = fixed_levels
         self.progress = progress
 
-    def _evaluate(self, pl_module: L.LightningModule, epoch: int):
+    def rollouts(self, pl_module: L.LightningModule, epoch: int) -> procgen.EvalResult:
         seed = self.seed if self.fixed_levels else self.seed + epoch
         if hasattr(pl_module, "seed_actions"):
             pl_module.seed_actions(seed)
@@ -61,13 +158,7 @@ class OnlineEvaluation(L.Callback):
             progress=self.progress,
         )
 
-    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        epoch = trainer.current_epoch
-        if (epoch + 1) % self.every_n_epochs != 0:
-            return
-        result = self._evaluate(pl_module, epoch)
-        mean = float(np.mean(result.returns))
-        normalized = float(np.mean(procgen.normalize(self.game, result.returns, self.normalization)))
-        # Logged from the callback so ModelCheckpoint/EarlyStopping see it in this same hook.
-        pl_module.log("val/return", mean, on_epoch=True, prog_bar=True)
-        pl_module.log("val/normalized_return", normalized, on_epoch=True)
+    def evaluate(self, pl_module: L.LightningModule, epoch: int) -> dict[str, float]:
+        returns = self.rollouts(pl_module, epoch).returns
+        normalized = procgen.normalize(self.game, returns, self.normalization)
+        return {"val/return": float(np.mean(returns)), "val/normalized_return": float(np.mean(normalized))}

@@ -1,6 +1,7 @@
 """`gendgrl-dataset`: convert a folder of episode files into an EpisodeStore, and describe a store.
 
 gendgrl-dataset convert SRC_DIR STORE_DIR [--skip-bad] [--overwrite]
+gendgrl-dataset convert --format webshop SRC.jsonl STORE_DIR [...]   (gendgrl.data.webshop_cli)
 gendgrl-dataset info STORE_DIR [--levels] [--json]
 """
 
@@ -14,8 +15,11 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from gendgrl.data import webshop_cli
 from gendgrl.data.episodes import EpisodeError
 from gendgrl.data.store import EpisodeStore, StoreError, convert_episodes
+from gendgrl.data.webshop import WebShopStoreError, is_webshop_store
+from gendgrl.data.webshop_episodes import WebShopEpisodeError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -26,6 +30,9 @@ def _parser() -> argparse.ArgumentParser:
     convert.add_argument("store_dir", help="store folder to create")
     convert.add_argument("--skip-bad", action="store_true", help="skip unreadable or inconsistent files")
     convert.add_argument("--overwrite", action="store_true", help="replace an existing store")
+    convert.add_argument("--format", choices=("procgen", "webshop"), default="procgen",
+                         help="procgen: a folder of episode files; webshop: one JSONL file")  # fmt: skip
+    webshop_cli.add_convert_options(convert)
     info = commands.add_parser("info", help="print a store's statistics")
     info.add_argument("store_dir")
     info.add_argument("--levels", action="store_true", help="also print one row per level")
@@ -109,8 +116,11 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     console = Console()
     try:
-        return _convert(args, console) if args.command == "convert" else _info(args, console)
-    except (EpisodeError, StoreError) as exc:
+        if args.command == "convert":
+            return webshop_cli.convert(args, console) if args.format == "webshop" else _convert(args, console)
+        return webshop_cli.info(args, console) if is_webshop_store(args.store_dir) else _info(args, console)
+    # OSError: permissions, a full disk
+    except (EpisodeError, StoreError, WebShopStoreError, WebShopEpisodeError, OSError) as exc:
         errors = Console(stderr=True)
         errors.print("error:", style="red", end=" ")
         errors.print(str(exc), markup=False, highlight=False, soft_wrap=True)

@@ -10,10 +10,15 @@ Two containers exist:
 * ``.npz`` archives, written by the official collector (float32 CHW frames, ``np.savez_compressed``);
 * ``.npy`` files holding a *pickled dict* -- the released archives use these.
 
-Security: reading a pickled ``.npy`` needs ``allow_pickle=True``, and unpickling runs whatever code the file
-says. Only load ``.npy`` episode files you trust (e.g. the official release, or files you wrote). ``.npz``
-files are always read with ``allow_pickle=False``; pass ``allow_pickle=False`` to :func:`load_episode` to
-refuse ``.npy`` files too.
+Security: a pickle can run any code while it is read, so a pickled ``.npy`` is read with a restricted
+unpickler that builds only numpy arrays, dtypes and scalars inside plain dicts, lists and numbers; a file
+that asks for anything else (``os.system``, any other class or function) is refused with its name, before
+anything runs. ``.npz`` files are always read with ``allow_pickle=False``; pass ``allow_pickle=False`` to
+:func:`load_episode` to refuse ``.npy`` files altogether.
+
+Values are checked where they enter: integer actions in [0, 15) (Procgen's action set), finite rewards,
+finite pixels in 0..255, non-negative levels in the name. The store's conversion also checks the frames are
+64x64x3 and that the name's length and return agree with the contents (`gendgrl.data.store`).
 
 Whatever is on disk, :func:`load_episode` returns one canonical dict: observations uint8 (T+1, H, W, 3) HWC,
 actions int64 (T,), rewards float32 (T,), dones bool (T,).
@@ -21,8 +26,10 @@ actions int64 (T,), rewards float32 (T,), dones bool (T,).
 
 from __future__ import annotations
 
+import io
 import math
 import os
+import pickle
 import tempfile
 from dataclasses import dataclass
 from datetime import datetime
@@ -30,11 +37,20 @@ from pathlib import Path
 
 import numpy as np
 
+from gendgrl.utils import new_file_mode
+
 EPISODE_SUFFIXES = (".npz", ".npy")
 REQUIRED_KEYS = ("observations", "actions", "rewards", "dones")
 NAME_FORMAT = "<timestamp>_<index>_<length>_<level>_<return>.npz, e.g. 20230329T092246_3161_1154_45_40.00.npz"
 _NAME_HINT = f"expected the paper's naming {NAME_FORMAT}; rename the file or skip bad files (--skip-bad)"
 TIMESTAMP_FORMAT = "%Y%m%dT%H%M%S"
+NUM_ACTIONS = 15  # Procgen's fixed set of button combinations, the same for every game
+# the only globals a released episode's pickle needs: how numpy rebuilds arrays, dtypes and scalars
+_SAFE_GLOBALS = {
+    (module, name)
+    for module in ("numpy.core.multiarray", "numpy._core.multiarray")
+    for name in ("_reconstruct", "scalar")
+} | {("numpy", "ndarray"), ("numpy", "dtype")}
 
 
 class EpisodeError(ValueError):
@@ -86,8 +102,8 @@ def parse_episode_name(name: str | os.PathLike) -> EpisodeName:
         raise EpisodeNameError(
             name, f"index, length and level must be integers and the return a number: {_NAME_HINT}"
         ) from None
-    if index < 0 or length < 0 or not math.isfinite(ret):
-        raise EpisodeNameError(name, f"negative index/length or non-finite return: {_NAME_HINT}")
+    if index < 0 or length < 0 or level < 0 or not math.isfinite(ret):
+        raise EpisodeNameError(name, f"negative index/length/level or non-finite return: {_NAME_HINT}")
     return EpisodeName(timestamp, index, length, level, ret)
 
 
@@ -124,8 +140,7 @@ def _read_raw(path: Path, allow_pickle: bool) -> dict:
                 if missing:
                     raise EpisodeFormatError(path, f"missing keys {missing}; found {sorted(archive.files)}")
                 return {key: archive[key] for key in REQUIRED_KEYS}  # skips any extra members
-        # Pickled dict in a .npy (the released archives). Unpickling can run code: trusted files only.
-        loaded = np.load(path, allow_pickle=True)
+        loaded = _read_npy_restricted(path)  # a pickled dict in a .npy: the released archives
         if isinstance(loaded, np.ndarray) and loaded.dtype == object and loaded.shape == ():
             loaded = loaded.item()
     except (FileNotFoundError, EpisodeFormatError):
@@ -143,6 +158,34 @@ def _read_raw(path: Path, allow_pickle: bool) -> dict:
     return loaded
 
 
+class _RestrictedUnpickler(pickle.Unpickler):
+    def __init__(self, file, path: Path):
+        super().__init__(file, encoding="latin1")  # what np.load uses for Python 2 era pickles
+        self.path = path
+
+    def find_class(self, module: str, name: str):
+        if (module, name) not in _SAFE_GLOBALS:
+            raise EpisodeFormatError(
+                self.path,
+                f"refused: the file's pickle asks for {module}.{name}, and an episode holds only numpy "
+                "arrays in a dict; it is not an episode file (or was tampered with): delete it",
+            )
+        return super().find_class(module, name)
+
+
+def _read_npy_restricted(path: Path) -> object:
+    """np.load of a .npy, unpickling object arrays with :class:`_RestrictedUnpickler` (no code runs)."""
+    with open(path, "rb") as f:
+        version = np.lib.format.read_magic(f)
+        read_header = getattr(np.lib.format, f"read_array_header_{version[0]}_0")
+        shape, fortran_order, dtype = read_header(f)
+        if not dtype.hasobject:
+            f.seek(0)
+            return np.lib.format.read_array(f, allow_pickle=False)
+        data = f.read()
+    return _RestrictedUnpickler(io.BytesIO(data), path).load()
+
+
 def _frames_to_hwc_uint8(path: Path, obs: np.ndarray) -> np.ndarray:
     """(N, H, W, 3) or (N, 3, H, W), uint8 or float in 0..255 -> C-contiguous uint8 (N, H, W, 3)."""
     obs = np.asarray(obs)
@@ -154,6 +197,11 @@ def _frames_to_hwc_uint8(path: Path, obs: np.ndarray) -> np.ndarray:
     if obs.dtype != np.uint8:
         if not (np.issubdtype(obs.dtype, np.floating) or np.issubdtype(obs.dtype, np.integer)):
             raise EpisodeFormatError(path, f"observations have dtype {obs.dtype}; expected uint8 or float")
+        if np.issubdtype(obs.dtype, np.floating) and not np.isfinite(obs).all():
+            raise EpisodeFormatError(
+                path,
+                "observations hold NaN or inf pixels; re-extract the file or skip bad files (--skip-bad)",
+            )
         if obs.size:
             lo, hi = obs.min(), obs.max()
             if lo < 0 or hi > 255:
@@ -180,6 +228,35 @@ def _vector(path: Path, raw: dict, key: str, length: int, dtype) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=dtype)
 
 
+def _actions(path: Path, actions: np.ndarray) -> np.ndarray:
+    """Integer-valued actions in [0, NUM_ACTIONS) -> int64; fractional or out-of-range ones are named."""
+    if actions.dtype == np.bool_ or not (
+        np.issubdtype(actions.dtype, np.integer) or np.issubdtype(actions.dtype, np.floating)
+    ):
+        raise EpisodeFormatError(
+            path,
+            f"actions have dtype {actions.dtype}; expected integers 0..14 (or skip bad files: --skip-bad)",
+        )
+    if np.issubdtype(actions.dtype, np.floating):
+        fractional = ~np.isfinite(actions) | (actions != np.floor(actions))
+        if fractional.any():
+            step = int(np.flatnonzero(fractional)[0])
+            raise EpisodeFormatError(
+                path,
+                f"action {actions[step]} at step {step} is not an integer; actions are Procgen's 0..14: "
+                "re-extract the file or skip bad files (--skip-bad)",
+            )
+    outside = (actions < 0) | (actions >= NUM_ACTIONS)
+    if outside.any():
+        step = int(np.flatnonzero(outside)[0])
+        raise EpisodeFormatError(
+            path,
+            f"action {actions[step]} at step {step} is outside Procgen's {NUM_ACTIONS} actions (0..14); "
+            "the file is not a Procgen episode: re-extract it or skip bad files (--skip-bad)",
+        )
+    return actions.astype(np.int64)
+
+
 def normalize_episode(raw: dict, path: str | os.PathLike = "<episode>") -> dict:
     """Check keys and shapes of a raw episode dict and return the canonical dict (see module docstring)."""
     path = Path(path)
@@ -199,8 +276,15 @@ def normalize_episode(raw: dict, path: str | os.PathLike = "<episode>") -> dict:
             f"{observations.shape[0]} observation frames for {length} actions; an episode of T steps "
             "stores T+1 frames (the last is the next episode's first frame)",
         )
-    actions = _vector(path, raw, "actions", length, np.int64)
+    actions = _actions(path, _vector(path, raw, "actions", length, None))
     rewards = _vector(path, raw, "rewards", length, np.float32)
+    if not np.isfinite(rewards).all():
+        bad = np.flatnonzero(~np.isfinite(rewards))
+        raise EpisodeFormatError(
+            path,
+            f"rewards are NaN or inf at steps {bad[:5].tolist()}; a NaN reward makes every loss NaN: "
+            "re-extract the file or skip bad files (--skip-bad)",
+        )
     dones = _vector(path, raw, "dones", length, np.float64) != 0  # float32 0/1 in the official files
     return {"observations": observations, "actions": actions, "rewards": rewards, "dones": dones}
 
@@ -266,6 +350,7 @@ def save_episode(
     path = directory / format_episode_name(timestamp, index, length, level, ret, fmt)
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, new_file_mode())  # the umask's mode, not mkstemp's 0600
         with os.fdopen(fd, "wb") as f:  # a file object keeps numpy from appending its own suffix
             if fmt == "npy":
                 np.save(f, arrays, allow_pickle=True)

@@ -15,6 +15,8 @@ from typing import Any
 import lightning as L
 
 from gendgrl.data import store as store_lib
+from gendgrl.data.locking import store_lock
+from gendgrl.data.transfer import move_batch
 
 
 class DatasetNotFoundError(FileNotFoundError):
@@ -35,37 +37,55 @@ def _synthetic_args(spec: dict[str, Any]) -> dict[str, Any]:
 
 class _Epochs:
     """Iterable handed to Lightning: reseeds the sampler from the trainer's epoch, so resumed runs see the
-    same data order, and optionally cuts a continuing stream into fixed-size epochs."""
+    same data order, and optionally cuts a continuing stream into fixed-size epochs.
+
+    It is stateful for Lightning (`state_dict` / `load_state_dict` land in every checkpoint): a checkpoint
+    records the epoch being served and how many of its batches were trained on, so a run resumed from a
+    mid-epoch checkpoint serves exactly the rest of that epoch (Lightning resumes its batch counter there).
+    """
 
     def __init__(self, datamodule: OfflineDataModule, sampler: Any, steps_per_epoch: int | None):
         self.datamodule = datamodule
-        self.sampler = sampler
+        self._sampler = sampler  # not `.sampler`: Lightning would call its set_epoch
         self.steps_per_epoch = steps_per_epoch
+        self._serving = 0  # the epoch of the latest iterator
+        self._resume: tuple[int, int] | None = None  # (epoch, batches done) from a checkpoint
 
     def _epoch(self) -> int:
+        # epochs finished, counted as Lightning's sampler epoch is; unlike `current_epoch` it is already
+        # advanced when a run resumes from an end-of-epoch checkpoint
         trainer = self.datamodule.trainer
-        return trainer.current_epoch if trainer is not None else 0
+        return trainer.fit_loop.epoch_progress.current.processed if trainer is not None else 0
 
     def __len__(self) -> int:
-        return self.steps_per_epoch or len(self.sampler)
+        return self.steps_per_epoch or len(self._sampler)
+
+    def state_dict(self) -> dict[str, int]:
+        trainer = self.datamodule.trainer
+        done = trainer.fit_loop.epoch_loop.batch_progress.current.processed if trainer is not None else 0
+        return {"epoch": self._serving, "batches_done": int(done)}
+
+    def load_state_dict(self, state: dict[str, int]) -> None:
+        epoch, done = int(state["epoch"]), int(state["batches_done"])
+        self._resume = (epoch + 1, 0) if done >= len(self) else (epoch, done)
 
     def __iter__(self) -> Iterator[dict]:
-        epoch = self._epoch()
+        epoch, skip = self._resume if self._resume is not None else (self._epoch(), 0)
+        self._resume, self._serving = None, epoch
         if not self.steps_per_epoch:
-            self.sampler.set_epoch(epoch)
-            return iter(self.sampler)
+            self._sampler.set_epoch(epoch, skip=skip)
+            return iter(self._sampler)
 
         # A fixed number of batches per "epoch", drawn from passes reseeded by pass index.
         def stream() -> Iterator[dict]:
-            start = epoch * self.steps_per_epoch
-            per_pass = len(self.sampler)
+            start = epoch * self.steps_per_epoch + skip
+            per_pass = len(self._sampler)
             for pass_index in itertools.count(start // per_pass):
-                self.sampler.set_epoch(pass_index)
-                it = iter(self.sampler)
-                skip = start - pass_index * per_pass if pass_index == start // per_pass else 0
-                yield from itertools.islice(it, skip, None)
+                first = start - pass_index * per_pass if pass_index == start // per_pass else 0
+                self._sampler.set_epoch(pass_index, skip=first)
+                yield from self._sampler
 
-        return itertools.islice(stream(), self.steps_per_epoch)
+        return itertools.islice(stream(), self.steps_per_epoch - skip)
 
 
 class OfflineDataModule(L.LightningDataModule):
@@ -123,12 +143,23 @@ class OfflineDataModule(L.LightningDataModule):
 
     def prepare_data(self) -> None:
         self.check_available()
-        if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
-            from gendgrl.data.synthetic import write_synthetic_episodes
+        if store_lib.is_store(self.store_dir):
+            return
+        # parallel first use (every job of a sweep): one process builds under the store's lock, the
+        # others wait and then open what it published
+        try:
+            self.store_dir.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:  # a file in the way, no permission
+            raise store_lib.StoreError(
+                f"cannot create the store {self.store_dir} ({exc}); set paths.data_dir (or "
+                "dataset.store_dir) to a folder you can write"
+            ) from None
+        with store_lock(self.store_dir):
+            if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
+                from gendgrl.data.synthetic import write_synthetic_episodes
 
-            write_synthetic_episodes(self.raw_dir, **_synthetic_args(self.synthetic))
-        if not store_lib.is_store(self.store_dir):
-            store_lib.convert_episodes(self.raw_dir, self.store_dir, skip_bad=self.skip_bad)
+                write_synthetic_episodes(self.raw_dir, **_synthetic_args(self.synthetic))
+            store_lib.convert_episodes(self.raw_dir, self.store_dir, skip_bad=self.skip_bad, exist_ok=True)
 
     def setup(self, stage: str | None = None) -> None:
         if self.store is not None:
@@ -155,6 +186,11 @@ class OfflineDataModule(L.LightningDataModule):
     def train_dataloader(self):
         self.setup()
         return _Epochs(self, self.make_sampler(), self.steps_per_epoch)
+
+    def transfer_batch_to_device(self, batch: Any, device: Any, dataloader_idx: int) -> Any:
+        if device.type == "cuda":  # uint8 frames, pinned memory, non-blocking copy (gendgrl.data.transfer)
+            return move_batch(batch, device)
+        return super().transfer_batch_to_device(batch, device, dataloader_idx)
 
     def statistics(self) -> dict[str, Any]:
         self.setup()

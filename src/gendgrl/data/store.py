@@ -14,6 +14,11 @@ Conversion (:func:`convert_episodes`, ``gendgrl-dataset convert``) streams: one 
 arrays pre-sized from the lengths in the file names and written sequentially. It builds the store in a hidden
 folder next to the destination and renames it at the end, so an interrupted conversion never leaves a half
 store; rerunning the same command resumes from the last progress marker (``progress.json``) in that folder.
+Concurrent conversions of one store (a sweep's jobs on first use) take turns under a file lock
+(`gendgrl.data.locking`): one builds, the others wait and open its result. Every episode is checked on the
+way in (`gendgrl.data.episodes`: integer actions in [0, 15), finite rewards and pixels; here: 64x64x3 frames,
+the name's length and return equal to the contents), and :meth:`EpisodeStore.open` checks that the files
+agree with ``meta.json`` and that the values are in range, naming the damaged file and the rebuild command.
 
 Sampling: :class:`TransitionSampler` draws random minibatches with one vectorized gather per batch; frames
 stay uint8 until :func:`to_float_chw` on the training device.
@@ -37,14 +42,17 @@ import torch
 
 from gendgrl.data.episodes import (
     EPISODE_SUFFIXES,
+    NUM_ACTIONS,
     EpisodeError,
     EpisodeFormatError,
     load_episode,
     parse_episode_name,
 )
+from gendgrl.data.locking import store_lock
 from gendgrl.utils import atomic_write_json
 
 FORMAT_VERSION = 1
+FRAME_SHAPE = (64, 64, 3)  # Procgen's observations; the models are built for this size
 PROCGEN_GAMES = (
     "bigfish", "bossfight", "caveflyer", "chaser", "climber", "coinrun", "dodgeball", "fruitbot",
     "heist", "jumper", "leaper", "maze", "miner", "ninja", "plunder", "starpilot",
@@ -236,6 +244,14 @@ def _publish(temp: Path, store_dir: Path, overwrite: bool) -> None:
 def _check_destination(store_dir: Path, overwrite: bool) -> None:
     if store_dir.exists() and not overwrite:
         raise StoreError(f"{store_dir} already exists; delete it or pass --overwrite / overwrite=True")
+    for parent in store_dir.absolute().parents:  # the first one that exists must be a folder we can use
+        if parent.exists():
+            if not parent.is_dir():
+                raise StoreError(
+                    f"cannot create the store {store_dir}: {parent} is a file, not a folder; "
+                    "choose another store folder (or move the file)"
+                )
+            break
 
 
 def game_from_path(path: Path) -> str | None:
@@ -273,8 +289,13 @@ def convert_episodes(
     overwrite: bool = False,
     progress: Callable[[int, int], None] | None = None,
     checkpoint_every: int = 1000,
+    exist_ok: bool = False,
 ) -> EpisodeStore:
     """Convert a folder of episode files (non-recursive) into a store at `store_dir`; returns it opened.
+
+    Safe to run from several processes at once (a sweep's first use): one builds under the store's lock
+    (`gendgrl.data.locking`), the others wait; with `exist_ok` they then open the finished store, without
+    it they report that it exists. The store appears by an atomic rename, complete or not at all.
 
     Checks first, before anything is written: every file name parses (lengths pre-size the arrays). Then
     streams the files in (timestamp, index) order, checking each against its name and the first episode's
@@ -286,7 +307,18 @@ def convert_episodes(
     `progress(files_done, files_total)` is called after each file.
     """
     src_dir, store_dir = Path(src_dir), Path(store_dir)
-    _check_destination(store_dir, overwrite)
+    if not (exist_ok and is_store(store_dir)):
+        _check_destination(store_dir, overwrite)
+    store_dir.parent.mkdir(parents=True, exist_ok=True)
+    with store_lock(store_dir):
+        if exist_ok and not overwrite and is_store(store_dir):
+            return EpisodeStore.open(store_dir)  # built meanwhile by another process
+        _check_destination(store_dir, overwrite)
+        return _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every)
+
+
+def _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every) -> EpisodeStore:
+    """The body of :func:`convert_episodes`, run under the store's lock."""
 
     # 1. Cheap pass over names: parse all of them before touching the destination.
     plan, skipped = [], []
@@ -303,8 +335,11 @@ def convert_episodes(
             continue
         stat = entry.stat()
         plan.append(
-            (name.timestamp, name.index, entry.name, name.length, name.level, stat.st_size, stat.st_mtime_ns)
-        )
+            (
+                name.timestamp, name.index, entry.name, name.length, name.level, stat.st_size,
+                stat.st_mtime_ns, name.ret,
+            )
+        )  # fmt: skip
     if not plan:
         raise StoreError(f"no usable episode files in {src_dir} ({len(skipped)} skipped: {skipped[:3]})")
     plan.sort()
@@ -334,7 +369,7 @@ def convert_episodes(
     bytes_since_marker = 0
     try:
         for done in range(start, len(plan)):
-            _, _, file_name, length, level, _, _ = plan[done]
+            _, _, file_name, length, level, _, _, name_return = plan[done]
             path = src_dir / file_name
             try:
                 episode = load_episode(path)
@@ -345,11 +380,18 @@ def convert_episodes(
                         "rename or re-extract the file, or skip bad files (--skip-bad)",
                     )
                 shape = episode["observations"].shape[1:]
-                if writer.frame_shape is not None and shape != writer.frame_shape:
+                if shape != FRAME_SHAPE:
                     raise EpisodeFormatError(
                         path,
-                        f"frames have shape {shape} but earlier episodes have {writer.frame_shape}; one "
-                        "store holds one frame shape: remove the file or skip bad files (--skip-bad)",
+                        f"frames have shape {shape}; Procgen frames are {FRAME_SHAPE} (HWC, or CHW in the "
+                        "file): the file is not a Procgen episode: remove it or skip bad files (--skip-bad)",
+                    )
+                total = float(episode["rewards"].sum(dtype=np.float64))
+                if abs(total - name_return) > max(0.01, 1e-4 * abs(total)):  # names keep 2 decimals
+                    raise EpisodeFormatError(
+                        path,
+                        f"the name says return {name_return:g} but the rewards sum to {total:.4g}; the name "
+                        "or the contents are wrong: re-extract the file or skip bad files (--skip-bad)",
                     )
             except EpisodeError as exc:
                 if not skip_bad:
@@ -410,6 +452,13 @@ def write_store(
     """
     store_dir = Path(store_dir)
     _check_destination(store_dir, overwrite)
+    store_dir.parent.mkdir(parents=True, exist_ok=True)
+    with store_lock(store_dir):  # the build folder is shared by name with any concurrent writer
+        _check_destination(store_dir, overwrite)
+        return _write_store(store_dir, episodes, num_transitions, game, source_dir, overwrite)
+
+
+def _write_store(store_dir, episodes, num_transitions, game, source_dir, overwrite) -> EpisodeStore:
     temp = _temp_folder(store_dir)
     shutil.rmtree(temp, ignore_errors=True)
     temp.mkdir(parents=True)
@@ -429,6 +478,40 @@ def write_store(
 
 
 # ---------------------------------------------------------------------------------------------- the store
+
+
+def _rebuild_hint(path: Path, meta: dict | None) -> str:
+    source = (meta or {}).get("source_dir") or "SRC_DIR"
+    return f"the store is damaged: rebuild it with `gendgrl-dataset convert {source} {path} --overwrite`"
+
+
+def _check_consistent(path: Path, meta: dict, arrays: dict, episodes: EpisodeTable) -> None:
+    """Every array has meta's row count, the frames meta's shape, and the values are in range."""
+    n = meta.get("num_transitions")
+    for name, array in arrays.items():
+        if len(array) != n:
+            raise StoreError(
+                f"{path / name}.npy has {len(array)} rows, meta.json says {n}; {_rebuild_hint(path, meta)}"
+            )
+    if list(arrays["frames"].shape[1:]) != list(meta.get("frame_shape", [])):
+        raise StoreError(
+            f"{path}/frames.npy has frames {arrays['frames'].shape[1:]}, meta.json says "
+            f"{meta.get('frame_shape')}; {_rebuild_hint(path, meta)}"
+        )
+    ends = episodes.start + episodes.length
+    if len(episodes) != meta.get("num_episodes") or (len(episodes) and int(ends.max()) > n):
+        raise StoreError(f"{path}/episodes.npz does not match meta.json; {_rebuild_hint(path, meta)}")
+    # the values conversion checks, for stores built before it did (reads 12 bytes per transition)
+    if not np.isfinite(arrays["rewards"]).all():
+        raise StoreError(
+            f"{path} holds NaN/inf rewards (they make every loss NaN); {_rebuild_hint(path, meta)}"
+        )
+    actions = arrays["actions"]
+    if len(actions) and (int(actions.min()) < 0 or int(actions.max()) >= NUM_ACTIONS):
+        raise StoreError(
+            f"{path} holds actions outside Procgen's 0..{NUM_ACTIONS - 1} "
+            f"({int(actions.min())}..{int(actions.max())}); {_rebuild_hint(path, meta)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -490,20 +573,38 @@ class EpisodeStore:
                 f"{path} is not an episode store: no meta.json{hint}. Create one with "
                 f"`gendgrl-dataset convert SRC_DIR {path}`"
             )
-        meta = json.loads(meta_path.read_text())
+        try:
+            meta = json.loads(meta_path.read_text())
+            if not isinstance(meta, dict):
+                raise ValueError(f"a JSON {type(meta).__name__}, not an object")
+        except (OSError, ValueError) as exc:
+            raise StoreError(f"{meta_path} is corrupt ({exc}); {_rebuild_hint(path, None)}") from None
         if meta.get("format_version") != FORMAT_VERSION:
             raise StoreError(
                 f"{path} has store format {meta.get('format_version')}, this gendgrl reads {FORMAT_VERSION}; "
                 "convert the episode files again"
             )
         mode = None if in_memory else "r"
-        arrays = {
-            name: np.load(path / f"{name}.npy", mmap_mode=mode) for name in ("frames", *TRANSITION_ARRAYS)
-        }
-        with np.load(path / "episodes.npz") as table:
-            episodes = EpisodeTable(
-                **{key: table[key] for key in ("start", "length", "level", "ret", "source")}
-            )
+        arrays = {}
+        for name in ("frames", *TRANSITION_ARRAYS):
+            file = path / f"{name}.npy"
+            try:
+                arrays[name] = np.load(file, mmap_mode=mode, allow_pickle=False)
+            except Exception as exc:  # missing, truncated (mmap longer than the file), a bad header
+                raise StoreError(
+                    f"{file} is missing or damaged ({type(exc).__name__}: {exc}); {_rebuild_hint(path, meta)}"
+                ) from None
+        try:
+            with np.load(path / "episodes.npz", allow_pickle=False) as table:
+                episodes = EpisodeTable(
+                    **{key: table[key] for key in ("start", "length", "level", "ret", "source")}
+                )
+        except Exception as exc:
+            raise StoreError(
+                f"{path / 'episodes.npz'} is missing or damaged ({type(exc).__name__}: {exc}); "
+                f"{_rebuild_hint(path, meta)}"
+            ) from None
+        _check_consistent(path, meta, arrays, episodes)
         return cls(path, meta, arrays, episodes)
 
     convert = staticmethod(convert_episodes)
@@ -683,14 +784,20 @@ class ShuffledBatches:
         n = self.num_items
         return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
 
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
+    _skip: int = 0
+
+    def set_epoch(self, epoch: int, skip: int = 0) -> None:
+        """Pin the next pass to `epoch`, starting after its first `skip` batches (a mid-epoch resume)."""
+        self.epoch, self._skip = epoch, skip
 
     def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
-        rng = np.random.default_rng([self.seed, self.epoch])
-        self.epoch += 1
-        order = rng.permutation(self.num_items)
-        for b in range(len(self)):
+        epoch, skip = self.epoch, self._skip  # taken now, not at the first next()
+        self.epoch, self._skip = epoch + 1, 0
+        return self._pass(epoch, skip)
+
+    def _pass(self, epoch: int, skip: int) -> Iterator[dict[str, torch.Tensor]]:
+        order = np.random.default_rng([self.seed, epoch]).permutation(self.num_items)
+        for b in range(skip, len(self)):
             yield self._batch(order[b * self.batch_size : (b + 1) * self.batch_size])
 
     def _batch(self, positions: np.ndarray) -> dict[str, torch.Tensor]:

@@ -30,15 +30,25 @@ from torch import nn
 from torch.distributions import Categorical
 
 import gendgrl
+from gendgrl import hardware
 from gendgrl.envs import procgen
-from gendgrl.models.impala import ImpalaEncoder, frames_to_float, linear_head
+from gendgrl.models.impala import (
+    LEGACY_RESIDUAL_BLOCK,
+    ImpalaEncoder,
+    check_residual_block,
+    frames_to_float,
+    linear_head,
+)
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, seed_everything
 
 log = logging.getLogger(__name__)
 CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 ARCH_NAME = "impala_actor_critic"
 CHECKPOINT_FORMAT = "gendgrl-ppo"
-PRECISIONS = ("bf16", "fp32")
+PRECISIONS = ("auto", "bf16", "fp32")  # auto = bf16 only on a CPU with native bf16 (gendgrl.hardware)
+
+
+_LEGACY_LOGGED: set[str] = set()  # checkpoints whose legacy block was already reported (once per path)
 
 
 class CheckpointError(ValueError):
@@ -53,15 +63,22 @@ class CheckpointError(ValueError):
 class ActorCritic(nn.Module):
     """IMPALA trunk -> actor logits (orthogonal init, gain 0.01) and a scalar value (gain 1)."""
 
-    def __init__(self, num_actions: int = procgen.NUM_ACTIONS, channels=(16, 32, 32), hidden: int = 256):
+    def __init__(
+        self,
+        num_actions: int = procgen.NUM_ACTIONS,
+        channels=(16, 32, 32),
+        hidden: int = 256,
+        residual_block: str = "official",
+    ):
         super().__init__()
         self.arch = {
             "name": ARCH_NAME,
             "num_actions": num_actions,
             "channels": list(channels),
             "hidden": hidden,
+            "residual_block": check_residual_block(residual_block),
         }
-        self.encoder = ImpalaEncoder(channels=tuple(channels), hidden=hidden)
+        self.encoder = ImpalaEncoder(channels=tuple(channels), hidden=hidden, residual_block=residual_block)
         self.actor = linear_head(hidden, num_actions, gain=0.01)
         self.critic = linear_head(hidden, 1, gain=1.0)
         # NHWC weights to match the NHWC frames: oneDNN's fast bf16 kernels need both (perf report §2.1)
@@ -80,6 +97,8 @@ def autocast(precision: str):
     """bf16 autocast on CPU roughly halves the cost of the ResNet (see benchmarks/bench_ppo.py)."""
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
+    if precision == "auto":  # emulated bf16 (AVX2-only CPUs) is ~10x slower than fp32
+        precision = "bf16" if hardware.cpu_bf16_is_fast() else "fp32"
     return torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
@@ -88,7 +107,7 @@ class PPOPolicy:
     collector do) or greedy ones."""
 
     def __init__(
-        self, model: ActorCritic, action_selection: str = "sample", precision: str = "bf16", seed: int = 0
+        self, model: ActorCritic, action_selection: str = "sample", precision: str = "auto", seed: int = 0
     ):
         if action_selection not in ("sample", "greedy"):
             raise ValueError(f"action_selection must be 'sample' or 'greedy', got {action_selection!r}")
@@ -161,6 +180,16 @@ def load_checkpoint(path: str | Path, game: str | None = None, arch: dict[str, A
             "by "
             "`python -m gendgrl.online.ppo` (architecture impala_actor_critic)"
         )
+    if "residual_block" not in payload["arch"]:
+        # written before the block variant was recorded: the textbook block was the only one then
+        payload["arch"]["residual_block"] = LEGACY_RESIDUAL_BLOCK
+        log.log(
+            logging.DEBUG if str(path) in _LEGACY_LOGGED else logging.INFO,
+            "%s has no residual-block record (an older checkpoint): loading it with the textbook block "
+            "x + F(relu(x)) it was trained with",
+            path,
+        )
+        _LEGACY_LOGGED.add(str(path))
     if payload["arch"].get("name") != ARCH_NAME:
         raise CheckpointError(
             f"{path} has architecture {payload['arch'].get('name')!r}; this collector runs {ARCH_NAME!r}"
@@ -183,12 +212,12 @@ def load_policy(
     path: str | Path,
     game: str | None = None,
     action_selection: str = "sample",
-    precision: str = "bf16",
+    precision: str = "auto",
     seed=0,
 ) -> PPOPolicy:
     payload = load_checkpoint(path, game)
     arch = payload["arch"]
-    model = ActorCritic(arch["num_actions"], arch["channels"], arch["hidden"])
+    model = ActorCritic(arch["num_actions"], arch["channels"], arch["hidden"], arch["residual_block"])
     try:
         model.load_state_dict(payload["model"])
     except RuntimeError as exc:
@@ -470,7 +499,9 @@ def train_ppo(cfg) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / "config_resolved.yaml", OmegaConf.to_yaml(cfg, resolve=True).encode())
 
-    model = ActorCritic(procgen.NUM_ACTIONS, cfg.model.channels, cfg.model.hidden)
+    model = ActorCritic(
+        procgen.NUM_ACTIONS, cfg.model.channels, cfg.model.hidden, cfg.model.get("residual_block", "official")
+    )
     optimizer = torch.optim.Adam(model.parameters(), lr=hp.lr, eps=hp.adam_eps)
     env = procgen.ProcgenVecEnv.from_split(
         cfg.env.game,
@@ -486,6 +517,12 @@ def train_ppo(cfg) -> dict[str, Any]:
     start_update, env_steps = 0, 0
     if cfg.resume and (out / "last.pt").exists():
         state = torch.load(out / "last.pt", map_location="cpu", weights_only=False)
+        trained_with = state.get("arch", {}).get("residual_block", LEGACY_RESIDUAL_BLOCK)
+        if trained_with != model.arch["residual_block"]:
+            raise ValueError(
+                f"{out / 'last.pt'} was trained with the {trained_with} residual block, the config asks for "
+                f"{model.arch['residual_block']}: resume with model.residual_block={trained_with}"
+            )
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         if rollout.normalizer is not None:
@@ -554,6 +591,7 @@ def train_ppo(cfg) -> dict[str, Any]:
         if update % cfg.checkpoint.every_updates == 0 and update != hp.num_updates:
             save_scored(update)
             resume_state = {
+                "arch": dict(model.arch),
                 "model": model.state_dict(),
                 "optimizer": optimizer.state_dict(),
                 "return_normalizer": rollout.normalizer.state_dict() if rollout.normalizer else None,

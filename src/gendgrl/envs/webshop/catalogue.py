@@ -12,6 +12,11 @@ query lower-cased and stripped, MainImage = images[0], Reviews = [], Rating = 'N
 becomes floats (at most two) with the display tag "$a" / "$a to $b" ("$100.0" when missing); options become
 {name.lower(): [value.strip().replace('/', ' | ').lower()]}, skipping null options; Attributes come from the
 attributes file (['DUMMY_ATTR'] when absent).
+
+Memory: each record is cleaned (and, with ``minimal=True``, cut to the fields the environment reads) as soon
+as it is parsed, so the raw records are never all in memory; the two annotation files are streamed after
+it, keeping only the entries of loaded products. Peak memory is the cleaned catalogue plus one read buffer
+(`benchmarks/bench_webshop_loader.py` measures it on a generated 1 GB file against `json.load`).
 """
 
 from __future__ import annotations
@@ -63,7 +68,9 @@ class _Stream:
     def fill(self, need_more: bool = False) -> bool:
         if self.eof:
             return False
-        size = self.chunk * (4 if need_more else 1)
+        # A value cut at the buffer's end: read as much again as is pending (at least a chunk), so one huge
+        # value is parsed O(log n) times while the buffer of a list of records stays about a chunk.
+        size = max(self.chunk, len(self.buf) - self.pos) if need_more else self.chunk
         more = self.file.read(size)
         if not more:
             self.eof = True
@@ -187,18 +194,26 @@ def clean_product(raw: dict, attributes: dict | None = None, human_instructions:
     p["BulletPoints"] = small if isinstance(small, list) else ([small] if small else [])
     p["pricing"], p["Price"] = parse_pricing(p.get("pricing"))
     p["options"], p["option_to_image"] = clean_options(p.get("customization_options"))
-    attrs = (attributes or {}).get("attributes")
-    p["Attributes"] = attrs if attrs is not None else ["DUMMY_ATTR"]
-    if human_instructions is not None:
-        p["instructions"] = human_instructions
-    if attributes is not None and attributes.get("instruction") is not None:
-        p["instruction_text"] = attributes["instruction"]
-        p["instruction_attributes"] = attributes.get("instruction_attributes")
+    p["Attributes"] = ["DUMMY_ATTR"]
+    annotate_product(p, attributes, human_instructions)
     images = p.get("images") or [""]
     p["MainImage"] = images[0]
     p["Reviews"] = []  # the original never loads reviews: the Reviews page is always empty
     p["Rating"] = "N.A."
     p["query"] = str(p["query"]).lower().strip()
+    return p
+
+
+def annotate_product(p: dict, attributes: dict | None = None, human_instructions: list | None = None) -> dict:
+    """Add what the attributes file (Attributes, synthetic instruction) and the human file give a product."""
+    attrs = (attributes or {}).get("attributes")
+    if attrs is not None:
+        p["Attributes"] = attrs
+    if human_instructions is not None:
+        p["instructions"] = human_instructions
+    if attributes is not None and attributes.get("instruction") is not None:
+        p["instruction_text"] = attributes["instruction"]
+        p["instruction_attributes"] = attributes.get("instruction_attributes")
     return p
 
 
@@ -290,7 +305,7 @@ def load_catalogue(
             f"human goals need {HUMAN_INSTRUCTIONS_FILE}; pass human_path or human_goals=False"
         )
 
-    raw_products, seen = [], set()
+    products, by_asin = [], {}
     stats = defaultdict(int, products_path=str(products_path), attributes_path=str(attributes_path),
                         human_path=str(human_path) if human_path else None)  # fmt: skip
     for i, raw in enumerate(iter_json_array(products_path)):
@@ -308,32 +323,35 @@ def load_catalogue(
         if not is_valid_asin(asin):
             stats["skipped_bad_asin"] += 1
             continue
-        if asin in seen:
+        if asin in by_asin:
             stats["skipped_duplicate_asin"] += 1
             continue
-        seen.add(asin)
-        raw_products.append(raw)
-
-    # Second and third files: keep only the entries of loaded products (the attributes file is 178 MB).
-    attributes = {k: v for k, v in iter_json_object(attributes_path) if k in seen}
-    human = {}
-    if human_goals:
-        human = {k: v for k, v in iter_json_object(human_path) if k in seen}
-
-    products = []
-    for raw in raw_products:
-        asin = raw["asin"]
-        try:
-            p = clean_product(raw, attributes.get(asin), human.get(asin) if human_goals else None)
+        try:  # cleaned now, so that the raw record can go (the full file's records are ~4 KB each)
+            p = clean_product(raw)
         except CatalogueError as e:
             if strict:
                 raise CatalogueError(
                     f"{products_path}: {e}; fix the file or load with strict=False"
                 ) from None
             stats["skipped_missing_fields"] += 1
+            by_asin[asin] = None  # a later record with this asin is still a duplicate, as in the original
             continue
         if minimal:
             p = {k: p[k] for k in MINIMAL_KEYS if k in p}
+        by_asin[asin] = p
         products.append(p)
+
+    # Second and third files: only the entries of loaded products (the attributes file is 178 MB).
+    for asin, entry in iter_json_object(attributes_path):
+        if by_asin.get(asin) is not None:
+            annotate_product(by_asin[asin], attributes=entry)
+    if human_goals:
+        for asin, entry in iter_json_object(human_path):
+            if by_asin.get(asin) is not None:
+                annotate_product(by_asin[asin], human_instructions=entry)
+    del by_asin
+    if minimal:  # the same key order as a product cleaned in one go; one dict at a time
+        for i, p in enumerate(products):
+            products[i] = {k: p[k] for k in MINIMAL_KEYS if k in p}
     stats["products"] = len(products)
     return Catalogue(products, dict(stats))

@@ -22,7 +22,7 @@ from gendgrl.envs.webshop.generator import cache_root, default_catalogue_dir
 from gendgrl.envs.webshop.goals import GoalSet, GoalSplit, build_goals
 from gendgrl.envs.webshop.reward import get_reward
 from gendgrl.envs.webshop.search import SEARCH_RETURN_N, BM25Search, SearchEngine
-from gendgrl.envs.webshop.tagger import Tagger, get_tagger
+from gendgrl.envs.webshop.tagger import DEFAULT_TAGGER, Tagger, get_tagger
 
 PRODUCT_WINDOW = 10  # products per results page
 OBSERVATION_MODES = ("text_rich", "text", "html", "url")
@@ -45,7 +45,7 @@ class Shop:
         human_goals: bool = True,
         price_seed: int = 0,
         search_engine: SearchEngine | None = None,
-        tagger: str | Tagger = "auto",
+        tagger: str | Tagger = DEFAULT_TAGGER,
         cache_dir: str | Path | None = None,
     ):
         self.catalogue = catalogue
@@ -263,6 +263,11 @@ class WebShopEnv:
     @property
     def page_kind(self) -> str:
         return self._page.kind
+
+    @property
+    def page(self) -> pages.Page:
+        """The current page (what the web app renders with its own links; see pages.to_html)."""
+        return self._page
 
     def available_actions(self) -> dict:
         return {"has_search_bar": self._page.has_search_bar, "clickables": list(self._page.clickables)}

@@ -14,7 +14,7 @@ from rapidfuzz import fuzz
 from rapidfuzz.utils import default_process
 
 from gendgrl.envs.webshop.normalize import normalize_color
-from gendgrl.envs.webshop.tagger import Tagger, get_tagger
+from gendgrl.envs.webshop.tagger import DEFAULT_TAGGER, Tagger, get_tagger
 
 FUZZ_THRESHOLD = 85  # a fuzzy match needs token_set_ratio > 85
 _LATIN1 = {i: None for i in range(128, 256)}  # thefuzz's force_ascii drops exactly these code points
@@ -36,7 +36,7 @@ def token_set_ratio(s1, s2) -> int:
 
 def get_type_reward(purchased_product: dict, goal: dict, tagger: str | Tagger | None = None) -> dict:
     """Whether the purchased product is the same kind of thing: query, category and noun overlap of names."""
-    tagger = get_tagger(tagger or "auto")
+    tagger = get_tagger(tagger or DEFAULT_TAGGER)
     query_match = purchased_product["query"] == goal["query"]
 
     purchased_category = [x.strip() for x in purchased_product["product_category"].split("›")]

@@ -1,0 +1,17 @@
+# @package _global_
+# BCQ on WebShop: gen_dgrl's train_choice_bcq.py, the paper's WebShop table for human demonstrations
+# (IL datasets: threshold 0.9, target_update_freq 1000, in conf/algo_dataset/bcq_webshop_il_*.yaml).
+algo:
+  batch_size: 1
+  epochs: 15
+  precision: 32-true
+  webshop_module:
+    _target_: gendgrl.algos.webshop.WebShopBCQ
+    encoder: minilm
+    lr: 5.0e-5
+    gamma: 0.99
+    threshold: 0.5             # bcq_alpha
+    target_update: webshop     # every target_update_freq updates: copy BERT, Polyak the heads with tau
+    target_update_freq: 100
+    tau: 0.005
+    lr_schedule: linear

@@ -1,0 +1,17 @@
+# @package _global_
+# CQL on WebShop: gen_dgrl's train_choice_cql.py, the paper's WebShop table for human demonstrations
+# (IL datasets: alpha 4.0, target_update_freq 100, in conf/algo_dataset/cql_webshop_il_*.yaml).
+algo:
+  batch_size: 1
+  epochs: 15
+  precision: 32-true
+  webshop_module:
+    _target_: gendgrl.algos.webshop.WebShopCQL
+    encoder: minilm
+    lr: 5.0e-5
+    gamma: 0.99
+    alpha: 7.0                 # cql_alpha
+    target_update: webshop
+    target_update_freq: 1000
+    tau: 0.005
+    lr_schedule: linear

@@ -1,0 +1,16 @@
+# @package _global_
+# What env=webshop changes in other groups (train.yaml composes this after callbacks and protocol):
+# validation rollouts on goals instead of levels, and gen_dgrl's 32-step gradient accumulation.
+callbacks:
+  online_evaluation: null   # Procgen's level rollouts
+  webshop_evaluation:
+    _target_: gendgrl.callbacks.webshop_eval.WebShopEvaluation
+    env: ${env}
+    split: val
+    goals: ${env.val_goals}
+    seed: ${seed}
+    every_n_epochs: 1
+trainer:
+  accumulate_grad_batches: 32  # the original steps the optimizer every 32 batches of 1
+final_eval:
+  splits: [train, test]        # the paper reports train [1500, 2000) and test [0, 500)

@@ -1,0 +1,8 @@
+# @package _global_
+# protocol=paper, CQL (official offline/agents/ddqn_cql.py): 0..255 frames; epsilon-greedy evaluation with
+# eval_eps 0.001.
+algo:
+  module:
+    scale_pixels: false
+    action_selection: epsilon_greedy
+    epsilon: 0.001

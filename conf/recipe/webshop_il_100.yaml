@@ -1,0 +1,9 @@
+# WebShop IL-policy dataset of 100 episodes: a BC policy trained on expert data, rolled out with softmax
+# sampling on the training goals, as gen_dgrl rolled out WebShop's IL checkpoint (gendgrl.data.webshop_recipes).
+name: webshop_il_100
+kind: il
+episodes: 100
+checkpoint: ${paths.data_dir}/webshop/${oc.select:env.tag,generated}/il_policy.ckpt  # a WebShopBC checkpoint
+action_selection: sample
+split: train
+seed: 0

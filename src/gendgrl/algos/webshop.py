@@ -1,0 +1,242 @@
+"""BC, BCQ and CQL for WebShop's choice task (gen_dgrl's train_choice_{il,bcq,cql}.py) as LightningModules.
+
+A batch holds B (state, offered actions) transitions (gendgrl.data.webshop); the text scorer
+(gendgrl.models.text) returns (B, max actions) scores, -inf where a state has fewer actions, so the losses are
+the Procgen modules' own pieces over a padded action axis: `gather`, `td_target`, the target networks of
+`QLearningAlgorithm`, BCQ's `restrict` and CQL's `conservative_penalty`.
+
+    BC   loss = NLL of the demonstrated action under softmax over the state's actions; acts by sampling
+         (the original test.py always sampled BC) or greedily
+    BCQ  y = r + γ(1 − d)·Q'(s', argmax over {a: G(a|s')/max G > threshold} Q(s', a))
+         loss = Huber(Q(s, a), y) + NLL(G, a) + 0.01·mean(G logits²); acts by the restricted argmax
+    CQL  y = r + γ(1 − d)·max_a Q'(s', a); loss = Huber(Q(s, a), y) + α·E[logsumexp Q(s, ·) − Q(s, a)]
+
+Target rule `webshop` (the original's): every `target_update_freq` optimizer updates (and at update 0) the
+encoder (BERT) is copied and the heads are Polyak-averaged with τ. The original checked the rule on every
+micro-batch of a 32-step accumulation, so it fired 32 times in a row; here it fires once per optimizer update.
+`hard` and `polyak` are the Procgen rules. The next state is scored against its own action list or, as in the
+original, against the current state's (`next_action_set` of the DataModule).
+Optimizer: AdamW (weight decay 0), learning rate decayed linearly to 0, no warmup (the original's).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import torch
+import torch.nn.functional as F
+
+from gendgrl.algos.base import OfflineAlgorithm, select_actions
+from gendgrl.algos.bcq import BCQ
+from gendgrl.algos.cql import conservative_penalty
+from gendgrl.algos.qlearning import QLearningAlgorithm, gather
+from gendgrl.models.text import TextChoiceScorer, choice_inputs, load_tokenizer
+
+TEXT_TARGET_UPDATES = ("webshop", "hard", "polyak")
+TEXT_ACTION_SELECTION = ("greedy", "sample")
+
+
+class TextChoiceMixin:
+    """What the three share: the scorer, the tokenizer, acting on text, the optimizer and its schedule."""
+
+    supported_envs: ClassVar[tuple[str, ...]] = ("webshop",)
+    batch_kind: ClassVar[str] = "webshop"
+
+    def init_text(self, encoder: str, action_selection: str, lr_schedule: str, weight_decay: float) -> None:
+        if action_selection not in TEXT_ACTION_SELECTION:
+            raise ValueError(
+                f"unknown action_selection {action_selection!r} for WebShop; "
+                f"choose one of {TEXT_ACTION_SELECTION}"
+            )
+        if lr_schedule not in ("linear", "constant"):
+            raise ValueError(f"unknown lr_schedule {lr_schedule!r}; choose 'linear' or 'constant'")
+        self.encoder_name = encoder
+        self.lr_schedule = lr_schedule
+        self.weight_decay = weight_decay
+        self.tokenizer = load_tokenizer(encoder)
+
+    def scorer(self, heads: tuple[str, ...]) -> TextChoiceScorer:
+        return TextChoiceScorer(self.encoder_name, heads=heads, vocab_size=len(self.tokenizer))
+
+    def acting_scores(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        raise NotImplementedError
+
+    @torch.no_grad()
+    def choose(self, state: str, actions: list[str]) -> int:
+        """The ChoicePolicy seam (gendgrl.envs.webshop.rollout): the index of the action to take."""
+        was_training = self.training
+        self.eval()
+        batch = {k: v.to(self.device) for k, v in choice_inputs(self.tokenizer, [state], [actions]).items()}
+        scores = self.acting_scores(batch).float()
+        index = select_actions(scores, self.action_selection, 0.0, self._action_rng)
+        self.train(was_training)
+        return int(index[0])
+
+    def configure_optimizers(self):
+        params = self.online_parameters() if hasattr(self, "online_parameters") else self.parameters()
+        optimizer = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
+        if self.lr_schedule == "constant":
+            return optimizer
+        total = max(1, int(self.trainer.estimated_stepping_batches))
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda step: max(0.0, 1.0 - step / total))
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
+
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        losses = self.compute_loss(batch)
+        self.log_losses(losses)
+        return losses["loss"]
+
+    def log_losses(self, losses: dict[str, torch.Tensor]) -> None:
+        # batch_size given: Lightning cannot infer it from a text batch (a dict of ragged token tensors)
+        terms = {f"train/{k}": v.detach() for k, v in losses.items() if k != "loss"}
+        self.log_dict(terms, on_step=True, on_epoch=False, batch_size=1)
+        self.log(
+            "train/loss", losses["loss"].detach(), prog_bar=True, on_step=True, on_epoch=True, batch_size=1
+        )
+
+
+def _labels(batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    return batch["labels"].long()
+
+
+class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
+    def __init__(
+        self,
+        encoder: str = "minilm",
+        lr: float = 5e-5,
+        action_selection: str = "sample",
+        lr_schedule: str = "linear",
+        weight_decay: float = 0.0,
+    ):
+        # num_actions=1: the base keeps every 1-output Linear (the score heads) in fp32 under autocast
+        super().__init__(num_actions=1, lr=lr, action_selection="greedy")
+        self.save_hyperparameters()
+        self.init_text(encoder, action_selection, lr_schedule, weight_decay)
+        self.action_selection = action_selection
+        self.network = self.scorer(("policy",))
+
+    def acting_scores(self, batch):
+        return self.network(batch)["policy"]
+
+    def compute_loss(self, batch):
+        log_probs = F.log_softmax(self.acting_scores(batch).float(), dim=1)
+        loss = F.nll_loss(log_probs, _labels(batch))
+        accuracy = (log_probs.argmax(1) == _labels(batch)).float().mean()
+        return {"loss": loss, "accuracy": accuracy}
+
+
+class TextQLearning(TextChoiceMixin, QLearningAlgorithm):
+    """QLearningAlgorithm's targets and TD target over text batches, plus the original's target rule."""
+
+    def __init__(
+        self,
+        encoder: str = "minilm",
+        lr: float = 5e-5,
+        gamma: float = 0.99,
+        target_update: str = "webshop",
+        target_update_freq: int = 100,
+        tau: float = 0.005,
+        lr_schedule: str = "linear",
+        weight_decay: float = 0.0,
+    ):
+        if target_update not in TEXT_TARGET_UPDATES:
+            raise ValueError(f"unknown target_update {target_update!r}; choose one of {TEXT_TARGET_UPDATES}")
+        if target_update == "webshop" and not 0.0 < tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1] (got {tau})")
+        super().__init__(
+            gamma=gamma,
+            target_update="hard" if target_update == "webshop" else target_update,
+            target_update_freq=target_update_freq,
+            tau=tau,
+            encoder=None,
+            num_actions=1,
+            lr=lr,
+            action_selection="greedy",
+        )
+        self.target_rule = target_update
+        self.init_text(encoder, "greedy", lr_schedule, weight_decay)
+        self._last_global_step = -1
+
+    @torch.no_grad()
+    def update_targets(self) -> None:
+        if self.target_rule != "webshop":
+            return super().update_targets()
+        step = int(self.num_updates)
+        if step % self.target_update_freq == 0:
+            for name, target_name in self._target_of.items():
+                online, target = getattr(self, name), getattr(self, target_name)
+                targets = dict(target.named_parameters())
+                for pname, p in online.named_parameters():
+                    if pname.startswith("bert."):
+                        targets[pname].copy_(p)
+                    else:
+                        targets[pname].lerp_(p, self.tau)
+        self.num_updates += 1
+
+    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+        # With gradient accumulation only some batches end with an optimizer update: count those.
+        if self.trainer.global_step != self._last_global_step:
+            self._last_global_step = self.trainer.global_step
+            self.update_targets()
+
+
+class WebShopBCQ(TextQLearning):
+    restrict = BCQ.restrict  # the Procgen rule, unchanged: padded actions have G = 0 and are never allowed
+
+    def __init__(self, threshold: float = 0.5, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.save_hyperparameters()
+        if not 0.0 <= threshold < 1.0:
+            raise ValueError(
+                f"threshold must be in [0, 1), so the likeliest action stays allowed (got {threshold})"
+            )
+        self.threshold = threshold
+        self.network = self.scorer(("q", "imitation"))
+        self.add_target("network")
+
+    def acting_scores(self, batch):
+        out = self.network(batch)
+        return self.restrict(out["q"], out["imitation"])
+
+    def compute_loss(self, batch):
+        with torch.no_grad():
+            next_online = self.network(batch, prefix="next_")
+            next_actions = self.restrict(next_online["q"], next_online["imitation"]).argmax(dim=1)
+            next_q = gather(self.target_network(batch, prefix="next_")["q"], next_actions)
+            y = self.td_target(batch["rewards"], batch["dones"], next_q)
+        out = self.network(batch)
+        labels = _labels(batch)
+        td_loss = F.smooth_l1_loss(gather(out["q"], labels), y)
+        logits = out["imitation"].float()
+        imitation_loss = F.nll_loss(F.log_softmax(logits, dim=1), labels)
+        logit_penalty = logits[torch.isfinite(logits)].pow(2).mean()
+        loss = td_loss + imitation_loss + 0.01 * logit_penalty
+        return {
+            "loss": loss,
+            "td_loss": td_loss,
+            "imitation_loss": imitation_loss,
+            "logit_penalty": logit_penalty,
+        }
+
+
+class WebShopCQL(TextQLearning):
+    def __init__(self, alpha: float = 7.0, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.save_hyperparameters()
+        self.alpha = alpha
+        self.network = self.scorer(("q",))
+        self.add_target("network")
+
+    def acting_scores(self, batch):
+        return self.network(batch)["q"]
+
+    def compute_loss(self, batch):
+        with torch.no_grad():
+            next_q = self.target_network(batch, prefix="next_")["q"].max(dim=1).values
+            y = self.td_target(batch["rewards"], batch["dones"], next_q)
+        q = self.acting_scores(batch)
+        q_data = gather(q, _labels(batch))
+        td_loss = F.smooth_l1_loss(q_data, y)
+        conservative_loss = conservative_penalty(q, q_data)
+        loss = td_loss + self.alpha * conservative_loss
+        return {"loss": loss, "td_loss": td_loss, "conservative_loss": conservative_loss}

@@ -1,0 +1,102 @@
+"""WebShop datasets without the human file: recipes (conf/recipe/webshop_*.yaml) that write a JSONL dataset.
+
+    kind: expert   the scripted expert (gendgrl.envs.webshop.expert), noise knobs ("human" = calibrated)
+    kind: il       a trained BC policy (a Lightning checkpoint of gendgrl.algos.webshop.WebShopBC) rolled out
+                   with softmax sampling, as gen_dgrl made its IL datasets from WebShop's IL checkpoint
+Both play `episodes` episodes on goals of `split` (the training goals), each goal once before any repeats,
+in a seeded order, with the query source of the env config (the IL policy) or the expert's own queries.
+
+    run_recipe({"kind": "expert", "episodes": 400, "noise": "human"}, env_cfg, "data/webshop/expert.jsonl")
+
+`<out>.recipe.json` beside the file records the recipe, the shop and the dataset's score and success rate.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gendgrl.data.webshop_episodes import write_episodes
+from gendgrl.utils import atomic_write_json
+
+log = logging.getLogger(__name__)
+RECIPE_KINDS = ("expert", "il")
+
+
+class RecipeError(ValueError):
+    pass
+
+
+def goal_order(split, episodes: int, seed: int) -> list[int]:
+    """`episodes` goal indices of `split`: a seeded permutation, repeated (reshuffled) when more are asked."""
+    rng = np.random.default_rng(seed)
+    goals: list[int] = []
+    while len(goals) < episodes:
+        goals += [int(g) for g in rng.permutation(np.arange(split.start, split.stop))]
+    return goals[:episodes]
+
+
+def _noise(spec: Any):
+    from gendgrl.envs.webshop.expert import ExpertNoise
+
+    if spec in (None, "none"):
+        return ExpertNoise()
+    if spec == "human":
+        return ExpertNoise.human()
+    if isinstance(spec, dict):
+        return ExpertNoise(**spec)
+    raise RecipeError(f"recipe noise {spec!r}: use 'human', 'none' or a mapping of ExpertNoise fields")
+
+
+def _il_policy(recipe: dict):
+    checkpoint = recipe.get("checkpoint")
+    if not checkpoint or not Path(checkpoint).is_file():
+        raise RecipeError(
+            f"the IL recipe needs a BC checkpoint (dataset.generate.checkpoint={checkpoint!r} "
+            "does not exist): "
+            "train one with `python train.py env=webshop dataset=webshop_expert algo=bc`, then pass "
+            "dataset.generate.checkpoint=<run>/checkpoints/<best>.ckpt"
+        )
+    from gendgrl.algos.webshop import WebShopBC
+
+    policy = WebShopBC.load_from_checkpoint(checkpoint, map_location="cpu")
+    policy.action_selection = recipe.get("action_selection", "sample")
+    policy.seed_actions(int(recipe.get("seed", 0)))
+    return policy
+
+
+def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
+    from gendgrl.envs.webshop.expert import ScriptedExpert, recording_env
+    from gendgrl.envs.webshop.factory import make_shop, query_fn, shop_splits
+    from gendgrl.envs.webshop.rollout import choice_decider, run_episode, summarize
+
+    kind = recipe.get("kind")
+    if kind not in RECIPE_KINDS:
+        raise RecipeError(f"unknown recipe kind {kind!r}; choose one of {RECIPE_KINDS}")
+    episodes = int(recipe.get("episodes", 0))
+    if episodes < 1:
+        raise RecipeError(f"recipe episodes must be >= 1 (got {recipe.get('episodes')!r})")
+    shop = make_shop(env_cfg)
+    split_name = recipe.get("split", "train")
+    splits = shop_splits(shop, env_cfg)
+    if split_name not in splits:
+        raise RecipeError(f"recipe split {split_name!r} is not one of {', '.join(splits)}")
+    seed = int(recipe.get("seed", 0))
+    env = recording_env(shop, seed=seed)
+    if kind == "expert":
+        decide = ScriptedExpert(_noise(recipe.get("noise", "human")), seed=seed).decide
+    else:
+        decide = choice_decider(_il_policy(recipe), query_fn(env_cfg, shop))
+    results = [
+        run_episode(env, g, decide, record=True) for g in goal_order(splits[split_name], episodes, seed)
+    ]
+    write_episodes(out, [r.episode for r in results])
+    summary = {k: v for k, v in summarize(results).items() if k not in ("rewards", "goal_indices")}
+    record = {"recipe": dict(recipe), "shop": shop.describe(), "split": str(splits[split_name]), **summary}
+    atomic_write_json(Path(str(out) + ".recipe.json"), record)
+    log.info("wrote %d %s episodes to %s: score %.1f, success %.1f%%", episodes, kind, out,
+             summary["score"], summary["success_rate"])  # fmt: skip
+    return record

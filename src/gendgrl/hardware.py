@@ -1,0 +1,303 @@
+"""What this machine does well, decided once at start-up: the training precision and the torch thread count.
+
+    precision = resolve_precision("auto", accelerator="cpu", bf16_validated=True)
+    precision.resolved, precision.reason     # "32-true", "CPU ... has no AMX or AVX512-BF16: ..."
+    threads = resolve_threads(None)           # from the CPU affinity and the cgroup quota
+
+bf16 autocast is 3-4x faster than fp32 on a CPU with AMX and ~10x *slower* on one with AVX2 only, where it is
+emulated (docs: /work/shared/reference/perf.md, "The CPU is not always the same"); so no precision is right
+for every machine. `machine_description()` is what every benchmark result records, so figures from
+different machines are never compared by mistake.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+#: Lightning's precision values accepted by `algo.precision` / `trainer.precision`, plus "auto"
+PRECISIONS = ("auto", "32-true", "bf16-mixed", "16-mixed", "64-true", "bf16-true", "16-true")
+#: a CPU without native bf16 units takes bf16 only if the probe measures at least this speed-up
+BF16_PROBE_MIN_SPEEDUP = 1.3
+_X86 = ("x86_64", "amd64", "i386", "i686")
+
+
+class HardwareConfigError(ValueError):
+    pass
+
+
+# ------------------------------------------------------------------------------------------------ the CPU
+
+
+@dataclass(frozen=True)
+class CpuInfo:
+    model: str
+    arch: str
+    capability: str  # torch's dispatch level: "AVX2", "AVX512", "DEFAULT" (ARM: "NO AVX"...)
+    avx2: bool
+    avx512: bool
+    avx512_bf16: bool
+    amx: bool
+
+    @property
+    def native_bf16(self) -> bool:
+        """bf16 matmul/conv units (oneDNN's fast bf16 kernels need AMX or AVX512-BF16)."""
+        return self.amx or self.avx512_bf16
+
+    def summary(self) -> str:
+        named = (("AVX2", self.avx2), ("AVX-512", self.avx512), ("AVX512-BF16", self.avx512_bf16))
+        flags = [name for name, on in (*named, ("AMX", self.amx)) if on]
+        return f"{self.model} ({self.arch}; {', '.join(flags) or 'no AVX2/AVX-512/AMX'})"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("model name", "Model", "Hardware")):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown CPU"
+
+
+@functools.cache
+def cpu_info() -> CpuInfo:
+    import torch
+
+    def flag(name: str) -> bool:
+        fn = getattr(torch.cpu, name, None)
+        return bool(fn()) if fn is not None else False
+
+    return CpuInfo(
+        model=_cpu_model(),
+        arch=platform.machine().lower(),
+        capability=torch.backends.cpu.get_cpu_capability(),
+        avx2=flag("_is_avx2_supported"),
+        avx512=flag("_is_avx512_supported"),
+        avx512_bf16=flag("_is_avx512_bf16_supported"),
+        amx=flag("_is_amx_tile_supported"),
+    )
+
+
+# ------------------------------------------------------------------------------------------------ precision
+
+
+@dataclass(frozen=True)
+class PrecisionChoice:
+    requested: str
+    resolved: str
+    reason: str
+
+    def to_dict(self) -> dict[str, str]:
+        return asdict(self)
+
+
+#: Lightning's short spellings
+_ALIASES = {"32": "32-true", "16": "16-mixed", "bf16": "bf16-mixed", "64": "64-true", "fp32": "32-true"}
+
+
+def check_precision(value: str) -> str:
+    value = _ALIASES.get(str(value), str(value))
+    if value not in PRECISIONS:
+        raise HardwareConfigError(
+            f"unknown precision {value!r}; choose one of {', '.join(PRECISIONS)} (auto = from the hardware)"
+        )
+    return value
+
+
+def _uses_cuda(accelerator: str) -> bool:
+    if accelerator in ("gpu", "cuda"):
+        return True
+    if accelerator == "auto":
+        import torch
+
+        return torch.cuda.is_available()
+    return False
+
+
+def resolve_precision(
+    requested: str,
+    accelerator: str = "cpu",
+    bf16_validated: bool = False,
+    cpu: CpuInfo | None = None,
+    probe: Callable[[], float] | None = None,
+    gpu_bf16: Callable[[], bool] | None = None,
+) -> PrecisionChoice:
+    """`auto` -> the fastest precision this device runs well and the algorithm is validated in.
+
+    GPU: bf16-mixed where the device supports bf16 and the algorithm is validated in bf16 (else 16-mixed,
+    fp16 autocast with a loss scaler, for a validated algorithm; else 32-true). CPU: bf16-mixed only for a
+    validated algorithm on a CPU with native bf16 (AMX or AVX512-BF16); on x86 without them bf16 is emulated
+    (10x slower), so 32-true; on other CPUs (ARM) a ~1 s `probe` of the train step decides. `cpu`, `probe` and
+    `gpu_bf16` are injectable so both kinds of machine can be tested anywhere.
+    """
+    requested = check_precision(requested)
+    if requested != "auto":
+        return PrecisionChoice(requested, requested, "set explicitly")
+    if _uses_cuda(accelerator):
+        if not bf16_validated:
+            return PrecisionChoice(requested, "32-true", "GPU; the algorithm is not validated in bf16")
+        if gpu_bf16 is None:
+            import torch
+
+            gpu_bf16 = torch.cuda.is_bf16_supported
+        if gpu_bf16():
+            return PrecisionChoice(
+                requested, "bf16-mixed", "GPU with bf16; the algorithm is validated in bf16"
+            )
+        return PrecisionChoice(requested, "16-mixed", "GPU without bf16: fp16 autocast with a loss scaler")
+    if accelerator not in ("cpu", "auto"):
+        return PrecisionChoice(requested, "32-true", f"accelerator {accelerator!r}: bf16 never measured there")
+    cpu = cpu or cpu_info()
+    if not bf16_validated:
+        return PrecisionChoice(
+            requested, "32-true", "the algorithm is not validated in bf16 (bf16_validated)"
+        )
+    if cpu.native_bf16:
+        units = "AMX" if cpu.amx else "AVX512-BF16"
+        return PrecisionChoice(requested, "bf16-mixed", f"CPU {cpu.model} has {units}: native bf16 is faster")
+    if cpu.arch in _X86:
+        return PrecisionChoice(
+            requested,
+            "32-true",
+            f"CPU {cpu.model} has no AMX or AVX512-BF16 ({cpu.capability}): "
+            "bf16 would be emulated, ~10x slower",
+        )
+    speedup = (probe or _probe_once)()
+    resolved = "bf16-mixed" if speedup >= BF16_PROBE_MIN_SPEEDUP else "32-true"
+    return PrecisionChoice(
+        requested,
+        resolved,
+        f"CPU {cpu.model}: a train-step probe measured bf16 at {speedup:.2f}x fp32 "
+        f"(bf16 needs >= {BF16_PROBE_MIN_SPEEDUP}x)",
+    )
+
+
+def probe_bf16_speedup(seconds: float = 0.5, batch: int = 32) -> float:
+    """bf16-autocast / fp32 speed of an IMPALA-encoder train step (forward, backward, SGD), ~2 x `seconds`."""
+    import torch
+
+    from gendgrl.models.impala import ImpalaEncoder
+
+    def rate(bf16: bool) -> float:
+        torch.manual_seed(0)
+        net = ImpalaEncoder().to(memory_format=torch.channels_last)
+        opt = torch.optim.SGD(net.parameters(), lr=1e-3)
+        x = torch.rand(batch, 3, 64, 64).contiguous(memory_format=torch.channels_last)
+        steps, start = 0, None
+        while start is None or time.perf_counter() - start < seconds:
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                loss = net(x).float().square().mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            if start is None:  # the first step warms up (allocations, kernel selection)
+                start = time.perf_counter()
+            else:
+                steps += 1
+        return steps / (time.perf_counter() - start)
+
+    return rate(True) / max(rate(False), 1e-9)
+
+
+_probe_once = functools.cache(probe_bf16_speedup)  # one probe per process, however often `auto` is resolved
+
+
+def cpu_bf16_is_fast() -> bool:
+    """Whether `auto` gives bf16 to a bf16-validated model on this CPU (PPO rollouts, collection)."""
+    return resolve_precision("auto", "cpu", bf16_validated=True).resolved.startswith("bf16")
+
+
+# ------------------------------------------------------------------------------------------------ threads
+
+
+@dataclass(frozen=True)
+class ThreadChoice:
+    requested: int | None
+    resolved: int
+    reason: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _cgroup_cpu_limit(root: Path = Path("/sys/fs/cgroup")) -> float | None:
+    """CPUs allowed by the cgroup quota (v2 cpu.max or v1 cfs_quota_us / cfs_period_us); None = no quota."""
+    try:
+        quota, period = (root / "cpu.max").read_text().split()[:2]
+        return None if quota == "max" else int(quota) / int(period)
+    except (OSError, ValueError):
+        pass
+    try:
+        quota = int((root / "cpu" / "cpu.cfs_quota_us").read_text())
+        period = int((root / "cpu" / "cpu.cfs_period_us").read_text())
+        return None if quota <= 0 else quota / period
+    except (OSError, ValueError):
+        return None
+
+
+def available_cpus(cgroup_root: Path = Path("/sys/fs/cgroup")) -> tuple[int, str]:
+    """(CPUs this process may use, how that was found): its affinity mask, capped by a cgroup quota."""
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    quota = _cgroup_cpu_limit(cgroup_root)
+    if quota is not None and quota < affinity:
+        n = max(1, math.floor(quota))
+        return n, f"cgroup CPU quota {quota:g} of {affinity} CPUs in the affinity mask"
+    return affinity, f"{affinity} CPUs in the process's affinity mask" + (
+        "" if quota is None else f" (quota {quota:g})"
+    )
+
+
+def resolve_threads(requested: int | None, cgroup_root: Path = Path("/sys/fs/cgroup")) -> ThreadChoice:
+    """Torch intra-op threads: an explicit value, else one per CPU this process may really use (torch's own
+    default counts the host's cores, so a container with a 2-CPU quota on a 64-core node got 64 threads)."""
+    if requested is not None:
+        if int(requested) < 1:
+            raise HardwareConfigError(f"threads must be >= 1 or null (from the hardware), got {requested}")
+        return ThreadChoice(int(requested), int(requested), "set explicitly")
+    n, why = available_cpus(cgroup_root)
+    return ThreadChoice(None, n, why)
+
+
+def omp_wait_policy() -> str:
+    """OpenMP's wait policy in effect (gendgrl sets PASSIVE before torch loads, unless the user chose one)."""
+    import gendgrl
+
+    policy = os.environ.get("OMP_WAIT_POLICY", "libgomp default (spin, then sleep)")
+    if gendgrl.TORCH_LOADED_BEFORE_GENDGRL:
+        return f"{policy} (torch was loaded before gendgrl: gendgrl's PASSIVE default not applied)"
+    return policy
+
+
+def apply_threads(choice: ThreadChoice) -> None:
+    import torch
+
+    torch.set_num_threads(choice.resolved)
+
+
+# ------------------------------------------------------------------------------------------------ reports
+
+
+def machine_description(precision: str | None = None) -> dict:
+    """What every benchmark result file records: CPU model and capabilities, torch threads, precision."""
+    import torch
+
+    cpu = cpu_info()
+    auto = resolve_precision("auto", accelerator="cpu", bf16_validated=True, cpu=cpu)
+    return {
+        "cpu": {**asdict(cpu), "summary": cpu.summary()},
+        "available_cpus": available_cpus()[0],
+        "torch_threads": torch.get_num_threads(),
+        "omp_wait_policy": omp_wait_policy(),
+        "torch": torch.__version__,
+        "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+        # what `precision: auto` gives a bf16-validated algorithm here, and what this benchmark ran in
+        "auto_precision": {"resolved": auto.resolved, "reason": auto.reason},
+        "precision": precision or auto.resolved,
+    }

@@ -1,0 +1,1 @@
+"""The paper's own numbers, typed from its appendix tables (procgen.json); read by gendgrl.report.paper."""

@@ -1,0 +1,189 @@
+"""`gendgrl-report DIR...`: the paper's tables and figures from run folders (a Hydra multirun, or several).
+
+    gendgrl-report multirun/train/2026-12-13_10-00-00                    # everything below it
+    gendgrl-report multirun/train/A multirun/train/B outputs/ppo --compare paper --reps 50000
+    gendgrl-report multirun/train/hparams --select                       # the paper's hyperparameter rule
+
+Writes into OUT (default: the first DIR): report.md (every table), report.json, completeness.json,
+tables/*.{md,csv,tex} (per game in the layout of the paper's appendix tables, aggregates, comparison,
+selection) and figures/*.{png,pdf} (named after the paper's figures). An incomplete sweep (a run missing,
+failed or unfinished, per game and seed) stops the report with the list, unless --allow-incomplete, which
+reports what is there and states every run and game it leaves out of an aggregate. PPO runs (gendgrl-ppo,
+also DIRs) are drawn as the online reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+from gendgrl.report import aggregate as agg
+from gendgrl.report import plots, tables
+from gendgrl.report.paper import compare
+from gendgrl.report.runs import ONLINE, IncompleteSweepError, check_completeness, find_runs, require_complete
+from gendgrl.report.select import select
+from gendgrl.utils import atomic_write_bytes, atomic_write_json
+
+__all__ = ["IncompleteSweepError", "build_report", "main"]
+
+
+def build_report(
+    roots: list[str | Path],
+    out: str | Path,
+    reps: int = 10_000,
+    seed: int = 0,
+    allow_incomplete: bool = False,
+    compare_with: str | None = None,
+    selection: bool = False,
+    figures: bool = True,
+) -> dict[str, Any]:
+    """Everything the command writes; returns the report.json content. Raises IncompleteSweepError (after
+    writing completeness.json) when runs are missing and `allow_incomplete` is false."""
+    out = Path(out)
+    runs = find_runs(roots)
+    completeness, used = check_completeness(runs)
+    atomic_write_json(out / "completeness.json", completeness.to_dict())
+    if not allow_incomplete:
+        require_complete(completeness)
+    per_game = agg.per_game_rows(used)
+    aggregate, dropped = agg.aggregate_rows([r for r in used if r.dataset != ONLINE], reps, seed)
+    dropped = [c.describe() for c in completeness.problems] + completeness.duplicates + dropped
+
+    seeds_per_block = Counter()
+    for block in {r.block for r in runs}:
+        seeds_per_block[block] = len({r.seed for r in runs if r.block == block})
+    all_tables = [tables.aggregate_table(aggregate), *tables.per_game_tables(per_game, seeds_per_block)]
+    report: dict[str, Any] = {
+        "roots": [str(r) for r in roots],
+        "runs": len(used),
+        "normalization": sorted({(r.results or {}).get("normalization", "?") for r in used}),
+        "complete": completeness.complete,
+        "dropped": dropped,
+        "aggregate": aggregate,
+        "per_game": per_game,
+    }
+    if compare_with == "paper":
+        report["compare_paper"] = compare(per_game)
+        all_tables.append(tables.compare_table(report["compare_paper"]))
+    if selection:
+        report["select"] = select(per_game, completeness)
+        all_tables.append(tables.select_table(report["select"]))
+    if not completeness.complete:
+        all_tables.append(tables.completeness_table(completeness.to_dict()))
+    for table in all_tables:
+        for suffix, text in (("md", table.markdown()), ("csv", table.csv()), ("tex", table.latex())):
+            atomic_write_bytes(out / "tables" / f"{table.name}.{suffix}", text.encode())
+    if figures:
+        figs = _figures(out / "figures", used, aggregate, per_game, reps, seed)
+        report["figures"] = [str(p) for p in figs.written]
+        report["figures_skipped"] = figs.skipped
+    atomic_write_json(out / "report.json", report)
+    atomic_write_bytes(out / "report.md", _markdown(report, all_tables).encode())
+    return report
+
+
+def _figures(
+    out: Path, runs: list, aggregate: list[dict], per_game: list[dict], reps: int, seed: int
+) -> plots.Figures:
+    figs = plots.Figures(out)
+    ppo_runs = [r for r in runs if r.dataset == ONLINE and r.algo == "ppo"]
+    blocks = sorted({r.block for r in runs if r.dataset != ONLINE})
+    per_experiment = Counter(b[0] for b in blocks)
+    for block in blocks:
+        block_runs = [r for r in runs if r.block == block]
+        games = sorted({r.game for r in block_runs})
+        levels = {_train_levels(r) for r in block_runs}
+        same_levels = [r for r in ppo_runs if _train_levels(r) in levels]  # PPO trained on the same levels
+        ppo = plots.ppo_reference(same_levels, games, reps, seed) if same_levels else {}
+        plots.block_figures(
+            figs,
+            block,
+            per_experiment[block[0]],
+            [r for r in aggregate if (r["experiment"], r["dataset"]) == block],
+            [r for r in per_game if (r["experiment"], r["dataset"]) == block],
+            block_runs,
+            ppo,
+        )
+    curves: dict[str, list[dict]] = defaultdict(list)
+    curve_of = {r.block: r.curve for r in runs if r.curve}
+    for row in aggregate:
+        curve = curve_of.get((row["experiment"], row["dataset"]))
+        if curve and row["split"] in ("train", "test") and not row["variant"] and row["x"] is not None:
+            curves[curve].append(row)
+    for curve, rows in sorted(curves.items()):
+        plots.plot_curve(figs, curve, rows)
+    return figs
+
+
+def _train_levels(run) -> tuple | None:
+    split = (run.split("train") or {}).get("split") or {}
+    return (split.get("start"), split.get("stop")) if split else None
+
+
+def _markdown(report: dict[str, Any], all_tables: list[tables.Table]) -> str:
+    status = "complete" if report["complete"] else "INCOMPLETE (--allow-incomplete)"
+    lines = [
+        f"# Report: {report['runs']} runs, {status}; normalization: {', '.join(report['normalization'])}",
+        "",
+        "Runs from: " + ", ".join(report["roots"]),
+        "",
+    ]
+    if report["dropped"]:
+        lines += ["## Left out", "", *[f"- {d}" for d in report["dropped"]], ""]
+    lines += [t.markdown() for t in all_tables]
+    if report.get("figures") is not None:
+        lines += ["## Figures", "", *[f"- {p}" for p in report["figures"] if p.endswith(".png")]]
+        lines += [f"- not drawn: {s}" for s in report["figures_skipped"]]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="gendgrl-report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "roots", nargs="+", metavar="DIR", help="run or multirun folders (results.json below)"
+    )
+    parser.add_argument("--out", default=None, help="where to write the report (default: the first DIR)")
+    parser.add_argument(
+        "--reps", type=int, default=10_000, help="bootstrap replications (rliable's default: 50000)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    parser.add_argument(
+        "--compare", choices=["paper"], default=None, help="put the paper's per-game numbers beside"
+    )
+    parser.add_argument("--select", action="store_true", help="rank hyperparameters by the paper's rule")
+    parser.add_argument(
+        "--allow-incomplete", action="store_true", help="report an incomplete sweep, stating what it drops"
+    )
+    parser.add_argument("--no-figures", action="store_true", help="tables only")
+    args = parser.parse_args(argv)
+    if args.reps < 1:
+        parser.error(f"--reps must be at least 1, got {args.reps}")
+    out = Path(args.out or args.roots[0])
+    try:
+        report = build_report(
+            args.roots,
+            out,
+            reps=args.reps,
+            seed=args.seed,
+            allow_incomplete=args.allow_incomplete,
+            compare_with=args.compare,
+            selection=args.select,
+            figures=not args.no_figures,
+        )
+    except IncompleteSweepError as e:
+        print(f"gendgrl-report: {e}\n(the list is in {out / 'completeness.json'})", file=sys.stderr)
+        raise SystemExit(2) from None
+    print((out / "report.md").read_text())
+    print(
+        f"wrote {out / 'report.md'}, {out / 'report.json'}, {out / 'tables'}/"
+        + (f", {out / 'figures'}/" if report.get("figures") is not None else "")
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,198 @@
+"""The paper's numbers from finished runs: per-game mean ± std over seeds, and per setting the interquartile
+mean (IQM) and mean of min-max normalized returns over all runs x games with 95% stratified-bootstrap
+confidence intervals (rliable), train, validation and test, and the generalization gap (train - test).
+
+The bootstrap needs the same seeds in every game. A complete sweep has them; with --allow-incomplete, a
+setting's matrix keeps the games that have a finished run and the seeds finished in all of those games, and
+every run or game it leaves out is listed in `dropped`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+from gendgrl.report.runs import Run, format_x, setting_label
+
+SPLITS = ("train", "val", "test")
+
+
+def interval_estimates(matrix: np.ndarray, reps: int, seed: int) -> dict[str, Any]:
+    """IQM and mean with 95% stratified-bootstrap CIs of a (runs x games) score matrix, via rliable. Each
+    matrix is bootstrapped from the same seed: its intervals do not depend on what else is in the report."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    # rliable 1.2 draws its resamples from numpy's global RNG (StratifiedBootstrap.update_indices calls
+    # np.random.choice), whatever random_state says: seed that for reproducible intervals, then restore it.
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():  # arch: "random_state is deprecated" (rliable 1.2 passes one)
+            warnings.simplefilter("ignore", FutureWarning)
+            points, intervals = rly.get_interval_estimates(
+                {"m": matrix},
+                lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)]),
+                reps=reps,
+                random_state=np.random.RandomState(seed),
+            )
+    finally:
+        np.random.set_state(state)
+    point, interval = points["m"], intervals["m"]
+    return {
+        "iqm": float(point[0]),
+        "iqm_ci": [float(interval[0, 0]), float(interval[1, 0])],
+        "mean": float(point[1]),
+        "mean_ci": [float(interval[0, 1]), float(interval[1, 1])],
+    }
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    return float(np.mean(values)), float(np.std(values))
+
+
+def per_game_rows(runs: list[Run]) -> list[dict[str, Any]]:
+    """One row per (block, setting, game, split): raw and normalized returns over the finished seeds."""
+    cells: dict[tuple, list[Run]] = defaultdict(list)
+    for run in runs:
+        cells[(run.block, run.setting, run.game)].append(run)
+    rows = []
+    for (block, setting, game), group in sorted(cells.items(), key=lambda kv: _sort_key(kv[0])):
+        group = sorted(group, key=lambda r: r.seed)
+        for split in SPLITS:
+            values = [r.split(split) for r in group]
+            if any(v is None for v in values):
+                continue
+            means = [v["mean"] for v in values]
+            normalized = [v["normalized_mean"] for v in values]
+            mean, std = _mean_std(means)
+            rows.append(
+                {
+                    "experiment": block[0],
+                    "dataset": block[1],
+                    "algo": setting[0],
+                    "variant": setting[1],
+                    "x": setting[2],
+                    "setting": setting_label(setting),
+                    "game": game,
+                    "split": split,
+                    "seeds": [r.seed for r in group],
+                    "return_mean": mean,
+                    "return_std": std,
+                    "normalized_mean": float(np.mean(normalized)),
+                    "normalized_std": float(np.std(normalized)),
+                    "dataset_return": _dataset_return(group),
+                }
+            )
+        gaps = [r.split("train")["mean"] - r.split("test")["mean"] for r in group if _has(r, "train", "test")]
+        if len(gaps) == len(group):
+            mean, std = _mean_std(gaps)
+            rows.append(
+                {
+                    "experiment": block[0],
+                    "dataset": block[1],
+                    "algo": setting[0],
+                    "variant": setting[1],
+                    "x": setting[2],
+                    "setting": setting_label(setting),
+                    "game": game,
+                    "split": "gap",
+                    "seeds": [r.seed for r in group],
+                    "return_mean": mean,
+                    "return_std": std,
+                    "normalized_mean": float(
+                        np.mean(
+                            [
+                                r.split("train")["normalized_mean"] - r.split("test")["normalized_mean"]
+                                for r in group
+                            ]
+                        )
+                    ),
+                    "normalized_std": float("nan"),
+                    "dataset_return": None,
+                }
+            )
+    return rows
+
+
+def _has(run: Run, *splits: str) -> bool:
+    return all(run.split(s) is not None for s in splits)
+
+
+def _dataset_return(group: list[Run]) -> float | None:
+    stats = [(r.results or {}).get("dataset") or {} for r in group]
+    means = [s["returns"]["mean"] for s in stats if "returns" in s]
+    return float(np.mean(means)) if means else None
+
+
+def _sort_key(key: tuple) -> tuple:
+    block, setting, *rest = key
+    return (block, (setting[0], setting[1], setting[2] or 0), *rest)
+
+
+def score_matrices(
+    runs: list[Run], split: str
+) -> tuple[dict[tuple, tuple[np.ndarray, list[str], list[int], float | None]], list[str]]:
+    """Per (block, setting): the (seeds x games) normalized means of `split`, and what was left out."""
+    by_setting: dict[tuple, list[Run]] = defaultdict(list)
+    for run in runs:
+        if run.split(split) is not None:
+            by_setting[(run.block, run.setting)].append(run)
+    out, dropped = {}, []
+    for key, group in sorted(by_setting.items(), key=lambda kv: _sort_key(kv[0])):
+        games = sorted({r.game for r in group})
+        seeds_per_game = {g: {r.seed for r in group if r.game == g} for g in games}
+        common = sorted(set.intersection(*seeds_per_game.values()))
+        label = f"{'/'.join(key[0])}: {setting_label(key[1])} ({split})"
+        for game in games:
+            extra = sorted(seeds_per_game[game] - set(common))
+            if extra:
+                dropped.append(f"{label}: seeds {extra} of {game} (not finished in every game)")
+        if not common:
+            dropped.append(f"{label}: no seed finished in every game; no aggregate")
+            continue
+        value = {(r.game, r.seed): r.split(split)["normalized_mean"] for r in group}
+        matrix = np.array([[value[(g, s)] for g in games] for s in common])
+        out[key] = (matrix, games, common, group[0].x)  # x: the block's scaling point, if any
+    return out, dropped
+
+
+def aggregate_rows(runs: list[Run], reps: int, seed: int) -> tuple[list[dict[str, Any]], list[str]]:
+    """A row per (block, setting, split) plus a `gap` split: IQM and mean with CIs; and what was left out."""
+    rows, dropped = [], []
+    gap_runs = [r for r in runs if _has(r, "train", "test")]
+    matrices_by_split = {}
+    for split in SPLITS:
+        matrices_by_split[split], d = score_matrices(runs, split)
+        dropped += d
+    # the gap matrix: per run, normalized train - test (a run's own difference, then aggregated)
+    gap_matrices = {}
+    train_m, _ = score_matrices(gap_runs, "train")
+    test_m, _ = score_matrices(gap_runs, "test")
+    for key, (train, games, seeds, x) in train_m.items():
+        if key in test_m and test_m[key][1] == games and test_m[key][2] == seeds:
+            gap_matrices[key] = (train - test_m[key][0], games, seeds, x)
+    matrices_by_split["gap"] = gap_matrices
+    for split, matrices in matrices_by_split.items():
+        for key, (matrix, games, seeds, x) in matrices.items():
+            block, setting = key
+            rows.append(
+                {
+                    "experiment": block[0],
+                    "dataset": block[1],
+                    "algo": setting[0],
+                    "variant": setting[1],
+                    "x": x,
+                    "x_label": format_x(x),
+                    "setting": setting_label(setting),
+                    "split": split,
+                    "games": games,
+                    "seeds": seeds,
+                    "runs": int(matrix.size),
+                    **interval_estimates(matrix, reps, seed),
+                }
+            )
+    return rows, dropped

@@ -1,0 +1,152 @@
+"""A training run's folder and the checks before a run starts: bad values fail here, before any work.
+
+`gendgrl.train` calls these; they hold no training logic. The run folder (``paths.output_dir``) holds
+``results.json``, ``config_resolved.yaml``, ``checkpoints/``, ``tensorboard/`` and Hydra's ``.hydra/`` and
+``train.log``; ``overwrite=true`` removes the first four (the current run's Hydra files stay).
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger(__name__)
+# what a previous run left that a fresh run must not mix with its own (TensorBoard appends event files)
+RUN_ARTIFACTS = ("results.json", "config_resolved.yaml", "checkpoints", "tensorboard")
+# evaluation seeds are seed * 1000 + 17 + split index, and procgen's rand_seed is an int32
+MAX_SEED = (2**31 - 1 - 1017) // 1000
+
+
+class ConfigError(ValueError):
+    """A bad configuration value; the message names it and says what to pass instead."""
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    from gendgrl.callbacks.finite_loss import NonFiniteLossError
+    from gendgrl.data.episodes import EpisodeError
+    from gendgrl.data.modules import DatasetNotFoundError
+    from gendgrl.data.store import StoreError
+
+    return (ConfigError, DatasetNotFoundError, EpisodeError, StoreError, NonFiniteLossError)
+
+
+def check_run_config(cfg: DictConfig) -> None:
+    """The run-level values: seed, final evaluation, epochs, distribution mode, overwrite, preemption."""
+    seed = cfg.seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"seed={seed!r}: the seed must be an integer in [0, {MAX_SEED}], e.g. seed=0")
+    for key in ("final_eval.episodes", "final_eval.num_envs"):
+        value = OmegaConf.select(cfg, key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the paper evaluates 100 episodes)")
+    max_epochs = OmegaConf.select(cfg, "trainer.max_epochs")
+    if max_epochs is not None and (not isinstance(max_epochs, int) or (max_epochs < 1 and max_epochs != -1)):
+        raise ConfigError(
+            f"trainer.max_epochs={max_epochs!r}: must be >= 1 (or -1: until early stopping); "
+            "a run of 0 epochs has no checkpoint to evaluate"
+        )
+    if cfg.env.name == "procgen":
+        from gendgrl.envs.procgen import DISTRIBUTION_MODES
+
+        if cfg.env.distribution_mode not in DISTRIBUTION_MODES:
+            raise ConfigError(
+                f"env.distribution_mode={cfg.env.distribution_mode!r}: valid modes are "
+                f"{', '.join(DISTRIBUTION_MODES)} (the paper uses easy)"
+            )
+    overwrite = cfg.get("overwrite", False)
+    if not isinstance(overwrite, bool):
+        raise ConfigError(f"overwrite={overwrite!r}: must be true or false")
+    from gendgrl.callbacks.preemption import parse_signals
+
+    try:
+        parse_signals(list(OmegaConf.select(cfg, "preemption.signals") or []))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def check_checkpoint(path: str | Path) -> str:
+    """`path` must be a checkpoint written by a training run (Lightning's zip with loops and weights)."""
+    path = Path(path)
+    hint = "pass a .ckpt from a run's checkpoints/ folder, or ckpt_path=last to resume this run folder"
+    if not path.is_file():
+        raise ConfigError(f"ckpt_path {path} does not exist or is not a file; {hint}")
+    if not zipfile.is_zipfile(path):
+        raise ConfigError(f"ckpt_path {path} is not a checkpoint (not a torch zip file); {hint}")
+    import torch
+
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False, mmap=True)
+    except Exception as exc:  # a truncated zip, a foreign pickle
+        raise ConfigError(f"ckpt_path {path} cannot be read ({type(exc).__name__}: {exc}); {hint}") from None
+    missing = [k for k in ("state_dict", "loops", "epoch", "global_step") if k not in state]
+    if not isinstance(state, dict) or missing:
+        raise ConfigError(f"ckpt_path {path} is not a training checkpoint (it lacks {missing}); {hint}")
+    return str(path)
+
+
+def clean_run_folder(out: Path) -> list[str]:
+    """Remove what a previous run left in `out` (see RUN_ARTIFACTS); returns the names removed."""
+    removed = []
+    for name in RUN_ARTIFACTS:
+        target = out / name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        elif target.exists() or target.is_symlink():
+            target.unlink()
+        else:
+            continue
+        removed.append(name)
+    if removed:
+        log.info("overwrite=true: removed %s from %s", ", ".join(removed), out)
+    return removed
+
+
+def resume_command(cfg: DictConfig) -> str:
+    """The command that resumes this run: the same overrides plus ckpt_path=last."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        overrides = [
+            o for o in HydraConfig.get().overrides.task if not o.lstrip("+~").startswith("ckpt_path=")
+        ]
+        return " ".join(["gendgrl-train", *overrides, "ckpt_path=last"])
+    except ValueError:  # not under Hydra (tests, the API)
+        return f"the same command with ckpt_path=last (run folder {cfg.paths.output_dir})"
+
+
+def check_store_game(datamodule: Any, cfg: DictConfig) -> None:
+    """The game recorded in the store must be the game the run evaluates on (`env.game`)."""
+    store = getattr(datamodule, "store", None)
+    game = getattr(store, "game", None)
+    if cfg.env.name != "procgen" or store is None:
+        return
+    if game is None:
+        log.warning("the store %s records no game; assuming it holds %s", store.path, cfg.env.game)
+    elif game != cfg.env.game:
+        raise ConfigError(
+            f"the store {store.path} holds {game} episodes but env.game={cfg.env.game}: pass "
+            f"env.game={game}, or a dataset of {cfg.env.game}"
+        )
+
+
+def training_callbacks(cfg: DictConfig, out: Path) -> list:
+    """Callbacks every run has: preemption checkpoints, exact-resume RNG states, the NaN/inf-loss stop."""
+    from gendgrl.callbacks.finite_loss import StopOnNonFiniteLoss
+    from gendgrl.callbacks.preemption import DEFAULT_SIGNALS, ExactResume, Preemption
+
+    signals = cfg.get("preemption", {}).get("signals", DEFAULT_SIGNALS)
+    checkpoints = out / "checkpoints"
+    return [
+        Preemption(checkpoints, signals=list(signals or []), resume_hint=resume_command(cfg)),
+        ExactResume(),
+        StopOnNonFiniteLoss(str(checkpoints)),
+    ]
+
+
+# errors whose message says all a user needs: `gendgrl-train` prints them in one line and exits 2
+USER_ERRORS = _user_errors()

@@ -1,0 +1,126 @@
+"""WebShop datasets: conversion with goal mapping and reward replay, the info CLI, transitions; the expert."""
+
+import json
+
+import pytest
+
+from gendgrl.data.cli import main as dataset_cli
+from gendgrl.data.webshop import (
+    WebShopStore,
+    WebShopStoreError,
+    build_transitions,
+    convert_webshop,
+    reduce_action_set,
+)
+from gendgrl.data.webshop_episodes import read_episodes, write_episodes
+from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert, recording_env
+from gendgrl.envs.webshop.queries import generated_query_map, make_query_fn, rule_query
+from gendgrl.envs.webshop.rollout import RandomClickPolicy, evaluate, summarize
+
+
+@pytest.fixture(scope="module")
+def expert_episodes(shop):
+    env = recording_env(shop)
+    expert = ScriptedExpert(ExpertNoise.human(), seed=0)
+    return [expert.run(env, g).episode for g in shop.goals.splits()["train"].indices()][:30]
+
+
+def test_expert_succeeds_without_noise_and_noise_lowers_reward(shop):
+    env = recording_env(shop)
+    goals = list(range(len(shop.goals)))
+    clean = summarize([ScriptedExpert(seed=0).run(env, g, record=False) for g in goals])
+    assert clean["success_rate"] == 100.0  # every goal's product is reachable in this catalogue
+    scores = {}
+    for knob in ("wrong_option", "skip_option", "distractor"):
+        expert = ScriptedExpert(ExpertNoise(**{knob: 1.0}), seed=0)
+        scores[knob] = summarize([expert.run(env, g, record=False) for g in goals])["score"]
+    assert all(score < 95.0 for score in scores.values()), scores
+    half = ScriptedExpert(ExpertNoise(distractor=0.5), seed=0)
+    assert scores["distractor"] < summarize([half.run(env, g, record=False) for g in goals])["score"] < 100
+    with pytest.raises(ValueError, match="wrong_option=1.5 must be a probability"):
+        ExpertNoise(wrong_option=1.5)
+
+
+def test_expert_beats_random_click(shop):
+    env = recording_env(shop)
+    goals = list(shop.goals.splits()["test"].indices()) + list(shop.goals.splits()["validation"].indices())
+    random_click = evaluate(RandomClickPolicy(0), env, goals, rule_query)
+    human = summarize([ScriptedExpert(ExpertNoise.human(), seed=1).run(env, g) for g in goals])
+    assert human["score"] > random_click["score"] + 20
+
+
+def test_conversion_maps_goals_and_replays_rewards(shop, expert_episodes, tmp_path):
+    src = tmp_path / "demos.jsonl"
+    # the human file has no rewards: they are collected by replaying the actions
+    write_episodes(src, [e.__class__.from_record({k: v for k, v in e.to_record().items() if k != "rewards"})
+                         for e in expert_episodes])  # fmt: skip
+    meta = convert_webshop(src, tmp_path / "store", shop=shop)
+    store = WebShopStore(tmp_path / "store")
+    assert meta["rewards_replayed"] == len(expert_episodes)
+    assert [e.rewards for e in store.episodes] == [e.rewards for e in expert_episodes]
+    assert store.goal_indices == list(shop.goals.splits()["train"].indices())[:30]  # the goals played
+    with pytest.raises(WebShopStoreError, match="already holds a WebShop store"):
+        convert_webshop(src, tmp_path / "store", shop=shop)
+
+    # a tampered state no longer replays: named, or skipped with --skip-bad
+    record = expert_episodes[0].to_record()
+    del record["rewards"]
+    record["states"][1] = record["states"][1].replace("Page 1", "Page 7")
+    src.write_text(json.dumps(record) + "\n" + expert_episodes[1].to_json() + "\n")
+    with pytest.raises(WebShopStoreError, match=r"demos.jsonl:1: cannot collect rewards by replay: step 1"):
+        convert_webshop(src, tmp_path / "bad", shop=shop)
+    meta = convert_webshop(src, tmp_path / "bad", shop=shop, skip_bad=True)
+    assert meta["num_episodes"] == 1 and meta["skipped"][0]["line"] == 1
+
+
+def test_cli_convert_and_info(shop, catalogue_dir, expert_episodes, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("GENDGRL_CACHE", str(tmp_path / "cache"))  # the CLI's search index
+    src = tmp_path / "demos.jsonl"
+    write_episodes(src, expert_episodes)
+    store = tmp_path / "store"
+    args = ["convert", "--format", "webshop", str(src), str(store), "--catalogue", str(catalogue_dir),
+            "--tagger", "heuristic"]  # fmt: skip
+    assert dataset_cli(args) == 0
+    assert dataset_cli(["info", str(store), "--json"]) == 0
+    stats = json.loads(capsys.readouterr().out.split("\n", 1)[1])
+    assert stats["num_episodes"] == 30 and stats["episodes_per_split"]["train"] == 30
+    assert stats["num_choice_steps"] == sum(
+        len(e.choice_steps()) for e in read_episodes(store / "episodes.jsonl")
+    )
+    assert dataset_cli(["info", str(store)]) == 0
+    assert "choice steps" in capsys.readouterr().out
+    (tmp_path / "bad.jsonl").write_text('{"states": ["x"]}\n')
+    assert dataset_cli(["convert", "--format", "webshop", str(tmp_path / "bad.jsonl"), str(tmp_path / "s2"),
+                        "--catalogue", str(catalogue_dir), "--tagger", "heuristic"]) == 2  # fmt: skip
+    assert "missing available_actions" in capsys.readouterr().err
+
+
+def test_transitions_follow_the_original_get_data(expert_episodes):
+    import random
+
+    actions = [f"click[{i}]" for i in range(30)]
+    reduced, label = reduce_action_set(actions, 25, random.Random(0))
+    assert len(reduced) == 17 and reduced[:6] == actions[:6] and reduced[label] == "click[25]"
+    transitions = build_transitions(expert_episodes)
+    assert len(transitions) == sum(len(e.choice_steps()) for e in expert_episodes)
+    last = [t for t in transitions if t["done"] == 1.0]
+    assert len(last) == len(expert_episodes) and all(t["next_state"] == t["state"] for t in last)
+
+
+def test_queries():
+    instruction = "I am looking for a long lasting red lipstick, and price lower than 30.00 dollars"
+    assert rule_query(instruction) == "long lasting red lipstick"
+    assert make_query_fn("instruction")(instruction) == instruction.lower()
+    table = {"i am looking for a long lasting red lipstick": ["red lipstick"]}
+    assert make_query_fn("lookup", table)(instruction) == "red lipstick"
+    assert (
+        make_query_fn("lookup", table)("find me a blue chair") == "blue chair"
+    )  # not in the table: the rule
+    goals = [{"instruction_text": instruction, "attributes": ["long lasting"], "query": "lipstick"}]
+    assert generated_query_map(goals) == {
+        "i am looking for a long lasting red lipstick": ["long lasting lipstick", "lipstick"]
+    }
+    with pytest.raises(ValueError, match="needs env.query.checkpoint"):
+        make_query_fn("seq2seq")
+    with pytest.raises(FileNotFoundError, match="is not a folder"):
+        make_query_fn("seq2seq", checkpoint="/nonexistent/bart")

@@ -1,0 +1,98 @@
+"""WebShop learning end to end through train.py: BC, BCQ, CQL on a tiny text model; BC beats random clicks."""
+
+import json
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from tiny_runs import CONF_DIR
+
+from gendgrl.envs.webshop import write_catalogue
+from gendgrl.train import ConfigError, train, validate
+
+
+@pytest.fixture(scope="module")
+def catalogue_1k(tmp_path_factory):
+    # 1,000 products: 512 goals, so 64 held-out (test + validation) goals to compare policies on
+    return write_catalogue(tmp_path_factory.mktemp("webshop") / "catalogue", num_products=1000, seed=0)
+
+
+def webshop_config(tmp_path, catalogue, *overrides, algo="bc"):
+    tiny = ["algo.webshop_module.encoder=tiny"] if algo in ("bc", "bcq", "cql") else []
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose(config_name="train", overrides=[
+            "env=webshop", "dataset=webshop_expert", f"algo={algo}",
+            f"env.catalogue={catalogue}", f"env.cache_dir={tmp_path / 'search'}", "env.tag=test",
+            "env.tagger=heuristic", *tiny, "trainer.accumulate_grad_batches=1",
+            f"paths.data_dir={tmp_path / 'data'}", f"paths.output_dir={tmp_path / algo}", "threads=1",
+            "~callbacks.progress_bar", "~callbacks.learning_rate_monitor", "logger=none",
+            "trainer.enable_progress_bar=false", *overrides,
+        ])  # fmt: skip
+
+
+@pytest.mark.parametrize("algo", ["bcq", "cql"])
+def test_q_learning_algorithms_train_and_report(tmp_path, catalogue_1k, algo):
+    cfg = webshop_config(
+        tmp_path, catalogue_1k, "dataset.generate.episodes=12", "trainer.max_epochs=1",
+        "dataset.steps_per_epoch=3",
+        "algo.batch_size=2", "env.val_goals=2", "env.eval_goals=2", "env.step_limit=8", algo=algo,
+    )  # fmt: skip
+    results = train(cfg)
+    on_disk = json.loads((tmp_path / algo / "results.json").read_text())
+    assert on_disk["splits"].keys() == {"train", "test"} and on_disk["env"]["game"] == "webshop"
+    for split in on_disk["splits"].values():
+        assert {"score", "success_rate", "mean", "normalized_mean"} <= split.keys()
+        assert len(split["returns"]) == 2 and 0.0 <= split["success_rate"] <= 100.0
+    assert results["dataset"]["num_episodes"] == 12
+    assert (tmp_path / algo / "checkpoints" / "last.ckpt").is_file()
+
+
+def test_sequence_models_are_refused_on_webshop(tmp_path, catalogue_1k):
+    for algo in ("dt", "bct", "iql"):
+        with pytest.raises(ConfigError, match=f"algorithm '{algo}' does not support env 'webshop'"):
+            validate(webshop_config(tmp_path, catalogue_1k, algo=algo))
+
+
+@pytest.mark.slow  # ~40 s of CPU: 150 expert episodes, 5 epochs of a 1-layer BERT, 2 x 64 eval episodes
+def test_bc_on_expert_data_beats_random_clicks_on_held_out_goals(tmp_path, catalogue_1k):
+    from gendgrl.envs.webshop.factory import eval_env, make_shop, query_fn
+    from gendgrl.envs.webshop.rollout import RandomClickPolicy, evaluate
+
+    torch.manual_seed(0)
+    cfg = webshop_config(
+        tmp_path, catalogue_1k, "dataset.generate.episodes=150", "dataset.generate.noise=none",
+        "trainer.max_epochs=5", "algo.batch_size=16", "algo.webshop_module.lr=3e-3",
+        "algo.webshop_module.action_selection=greedy", "algo.webshop_module.lr_schedule=constant",
+        "env.val_goals=8", "final_eval.splits=[val,test]",
+    )  # fmt: skip
+    results = train(cfg)
+    env_cfg = {k: v for k, v in dict(cfg.env).items() if k != "tag"}
+    shop = make_shop(env_cfg)
+    held_out = {name: results["splits"][name]["goal_indices"] for name in ("val", "test")}
+    goals = held_out["val"] + held_out["test"]
+    assert len(goals) == 64
+    random_click = evaluate(RandomClickPolicy(0), eval_env(shop, env_cfg), goals, query_fn(env_cfg, shop))
+    bc = sum(results["splits"][n]["score"] * len(held_out[n]) for n in held_out) / len(goals)
+    print(f"BC {bc:.1f} vs random click {random_click['score']:.1f} on {len(goals)} held-out goals")
+    assert bc > random_click["score"] + 10, (bc, random_click["score"])
+
+    # the IL-policy datasets: this BC policy rolled out with softmax sampling on training goals
+    from gendgrl.data.webshop_episodes import read_episodes
+    from gendgrl.data.webshop_recipes import run_recipe
+
+    best = tmp_path / "bc" / results["checkpoint"]["path"]
+    record = run_recipe(
+        {"kind": "il", "episodes": 6, "checkpoint": str(best)}, env_cfg, tmp_path / "il.jsonl"
+    )
+    episodes = read_episodes(tmp_path / "il.jsonl")
+    assert len(episodes) == 6 and all(e.rewards is not None for e in episodes)
+    assert record["score"] == pytest.approx(sum(e.total_reward for e in episodes) / 6 * 10)
+
+
+def test_env_and_dataset_must_match(tmp_path, catalogue_1k):
+    from tiny_runs import tiny_config
+
+    with pytest.raises(ConfigError, match="'webshop_expert' is a WebShop dataset but env is 'procgen'"):
+        validate(tiny_config(tmp_path, "dataset=webshop_expert"))
+    with pytest.raises(ConfigError, match="'synthetic' is not a WebShop dataset but env is 'webshop'"):
+        validate(webshop_config(tmp_path, catalogue_1k, "dataset=synthetic"))
