@@ -40,15 +40,16 @@ class Noise(L.Callback):
             first.add_(torch.randn_like(first) * 1e-4)
 
 
-class SignalAtStep(L.Callback):
-    """Sends `signum` to this process at the start of training step `step` (a scheduler's notice)."""
+class SignalAtBatch(L.Callback):
+    """Sends `signum` to this process at the start of the `batch`-th training batch (a scheduler's notice)."""
 
-    def __init__(self, step: int, signum: int):
-        self.step, self.signum = step, signum
+    def __init__(self, batch: int, signum: int):
+        self.batch, self.signum, self.seen = batch, signum, 0
 
     def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
-        if trainer.global_step == self.step:
+        if self.seen == self.batch:
             os.kill(os.getpid(), self.signum)
+        self.seen += 1
 
 
 def _train_with(monkeypatch, cfg, *extra_callbacks):
@@ -71,27 +72,41 @@ def _weights(run: Path) -> dict[str, torch.Tensor]:
     return torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["state_dict"]
 
 
-def test_sigterm_at_a_random_step_checkpoints_mid_epoch_and_resume_is_bit_identical(tmp_path, monkeypatch):
-    data = tmp_path / "data"
-    _train_with(monkeypatch, tiny_config(tmp_path, *RUN, run="straight", data_dir=data), Noise())
+ALGOS = {
+    # four optimizers, and target networks updated in the module's own batch-end hook
+    "iql": ("algo=iql", "algo.module.encoder=small", "algo.module.hidden=32",
+            "algo.module.target_update_freq=2"),
+    # dropout: draws from the global torch RNG inside every step
+    "dt": ("algo=dt", "dataset.steps_per_epoch=3", "algo.batch_size=8", "algo.module.n_layer=1",
+           "algo.module.n_head=2", "algo.module.n_embd=32"),
+}  # fmt: skip
 
-    step = int(np.random.default_rng().integers(1, 6))  # any of the 6 steps but the first
-    cfg = tiny_config(tmp_path, *RUN, run="killed", data_dir=data)
+
+@pytest.mark.parametrize("algo", sorted(ALGOS))
+def test_sigterm_at_a_random_step_checkpoints_mid_epoch_and_resume_is_bit_identical(
+    tmp_path, monkeypatch, algo
+):
+    run = (*RUN, *ALGOS[algo])
+    data = tmp_path / "data"
+    _train_with(monkeypatch, tiny_config(tmp_path, *run, run="straight", data_dir=data), Noise())
+
+    batch = int(np.random.default_rng().integers(1, 6))  # any of the 6 batches but the first
+    cfg = tiny_config(tmp_path, *run, run="killed", data_dir=data)
     with pytest.raises(Preempted) as stopped:
-        _train_with(monkeypatch, cfg, Noise(), SignalAtStep(step, signal.SIGTERM))
+        _train_with(monkeypatch, cfg, Noise(), SignalAtBatch(batch, signal.SIGTERM))
     assert stopped.value.exit_code == 128 + signal.SIGTERM
     assert "ckpt_path=last" in str(stopped.value) and "SIGTERM" in str(stopped.value)
     killed = tmp_path / "killed"
     assert not (killed / "results.json").exists()
     saved = torch.load(killed / "checkpoints" / "last.ckpt", weights_only=False)
-    assert saved["global_step"] == step + 1, f"saved at the batch boundary after step {step}"
+    (position,) = saved["loops"]["fit_loop"]["state_dict"]["combined_loader"]
+    assert position["epoch"] * 3 + position["batches_done"] == batch + 1, f"saved after batch {batch}"
 
-    _train_with(
-        monkeypatch, tiny_config(tmp_path, *RUN, "ckpt_path=last", run="killed", data_dir=data), Noise()
-    )
+    resume = tiny_config(tmp_path, *run, "ckpt_path=last", run="killed", data_dir=data)
+    _train_with(monkeypatch, resume, Noise())
     straight, resumed = _weights(tmp_path / "straight"), _weights(killed)
     differ = [k for k in straight if not torch.equal(straight[k], resumed[k])]
-    assert not differ, f"killed at step {step}: weights differ in {differ[:3]}"
+    assert not differ, f"killed at batch {batch}: weights differ in {differ[:3]}"
     assert (killed / "results.json").exists()
 
 
@@ -105,7 +120,7 @@ def test_a_previous_handler_runs_after_the_checkpoint(tmp_path, monkeypatch):
     try:
         cfg = tiny_config(tmp_path, *RUN)
         with pytest.raises(Preempted) as stopped:
-            _train_with(monkeypatch, cfg, SignalAtStep(4, signal.SIGUSR1))
+            _train_with(monkeypatch, cfg, SignalAtBatch(4, signal.SIGUSR1))
         assert signal.getsignal(signal.SIGUSR1) is launcher_handler, "restored after fit"
     finally:
         signal.signal(signal.SIGUSR1, previous)

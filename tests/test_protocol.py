@@ -260,11 +260,20 @@ def test_every_protocol_records_its_name(tmp_path):
         assert OmegaConf.select(cfg, "protocol.name") == protocol
 
 
-def test_paper_protocol_changes_nothing_it_has_no_official_choice_for_on_webshop(tmp_path):
-    """The official choices above are Procgen's (conf/protocol_env/paper_procgen.yaml); WebShop keeps its."""
+def test_paper_protocol_on_webshop_changes_only_the_official_webshop_choices(tmp_path):
+    """Procgen's choices (conf/protocol_env/paper_procgen.yaml) stay off WebShop, which gets its own
+    (conf/protocol_env/paper_webshop.yaml: last checkpoint, no early stopping, lr 2e-5; docs/protocol.md)."""
     composed = {}
     for protocol in ("default", "paper"):
         cfg = _compose(tmp_path, f"protocol={protocol}", "env=webshop", "dataset=webshop_human", base=[])
         composed[protocol] = OmegaConf.to_container(cfg, resolve=False)
-    for key in ("env", "callbacks", "final_eval", "dataset", "trainer"):
-        assert composed["default"][key] == composed["paper"][key], key
+    default, paper = composed["default"], composed["paper"]
+    for key in ("env", "dataset", "trainer"):
+        assert default[key] == paper[key], key
+    checkpoints = (default["final_eval"].pop("checkpoint"), paper["final_eval"].pop("checkpoint"))
+    assert checkpoints == ("best", "last")
+    assert default["final_eval"] == paper["final_eval"]
+    assert paper["callbacks"].pop("early_stopping") is None and default["callbacks"].pop("early_stopping")
+    assert default["callbacks"] == paper["callbacks"]
+    text = default["algo"]["webshop_module"], paper["algo"]["webshop_module"]  # (algo.module: Procgen's)
+    assert (text[0].pop("lr"), text[1].pop("lr")) == (5e-5, 2e-5) and text[0] == text[1]

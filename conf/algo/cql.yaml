@@ -5,7 +5,9 @@ name: cql
 batch_size: 256
 epochs: 1000      # the official final config; early stopping on val/return ends runs much sooner
 precision: auto      # auto = from the hardware and bf16_validated (see conf/algo/bc.yaml)
-bf16_validated: true # bf16 learns like fp32: benchmarks/bench_precision.py (results/precision.json)
+# not yet: in benchmarks/bench_precision.py (results/precision.json) CQL's bf16 loss ran 10-14% below fp32 in
+# some 20-step blocks (the other algorithms: <= 3%); greedy actions agreed. Left in fp32 until a longer run says so.
+bf16_validated: false
 module:
   _target_: gendgrl.algos.cql.CQL
   num_actions: ${env.num_actions}

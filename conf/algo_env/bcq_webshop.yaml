@@ -4,7 +4,8 @@
 algo:
   batch_size: 1
   epochs: 15
-  precision: 32-true
+  precision: auto
+  bf16_validated: false   # the text scorer is not validated in bf16: auto resolves to 32-true
   webshop_module:
     _target_: gendgrl.algos.webshop.WebShopBCQ
     encoder: minilm

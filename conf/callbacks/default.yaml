@@ -1,6 +1,7 @@
 # Order matters: online evaluation logs val/return, then checkpointing and early stopping read it.
 # `callbacks.online_evaluation.every_n_epochs=N` evaluates every N epochs; the best-checkpoint and
-# early-stopping callbacks follow it, so early-stopping patience counts evaluations.
+# early-stopping callbacks follow it, so early-stopping patience counts evaluations (on env=webshop:
+# `callbacks.webshop_evaluation.every_n_epochs`, conf/env_overrides/webshop.yaml).
 online_evaluation:
   _target_: gendgrl.callbacks.online_eval.OnlineEvaluation
   game: ${env.game}
@@ -22,7 +23,7 @@ model_checkpoint:
   save_top_k: 1
   save_last: false  # Lightning only refreshes last.ckpt when a best one is saved; see last_checkpoint
   save_on_train_epoch_end: true
-  every_n_epochs: ${oc.select:callbacks.online_evaluation.every_n_epochs,1}  # only epochs that evaluated
+  every_n_epochs: ${oc.select:callbacks.online_evaluation.every_n_epochs,${oc.select:callbacks.webshop_evaluation.every_n_epochs,1}}  # only epochs that evaluated (Procgen's or WebShop's evaluation)
 # last.ckpt after every epoch: what `ckpt_path=last` resumes from
 last_checkpoint:
   _target_: lightning.pytorch.callbacks.ModelCheckpoint
@@ -35,7 +36,7 @@ last_checkpoint:
   enable_version_counter: false
 early_stopping:
   _target_: gendgrl.callbacks.online_eval.EvaluationEarlyStopping
-  every_n_epochs: ${oc.select:callbacks.online_evaluation.every_n_epochs,1}  # checked at evaluations only
+  every_n_epochs: ${oc.select:callbacks.online_evaluation.every_n_epochs,${oc.select:callbacks.webshop_evaluation.every_n_epochs,1}}  # checked at evaluations only
   monitor: val/return
   mode: max
   patience: 10  # the paper's rule: stop when validation return has not improved for 10 evaluations

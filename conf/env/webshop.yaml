@@ -9,7 +9,11 @@ num_products: 5000       # generated: its size; real: the first N products (null
 catalogue_seed: 0
 human_goals: true        # the paper's human instructions (items_human_ins.json)
 price_seed: 0            # seeds the prices the original samples unseeded
-tagger: auto             # POS tagger of the type reward: auto | spacy | textblob | heuristic
+tagger: spacy            # POS tagger of the type reward (recorded in results.json env.shop.tagger):
+                         # spacy (the original's; `make install` installs it) | textblob | heuristic (an
+                         # approximation: 35 of 400 rewards differ) | auto (the first installed, logged)
+search: bm25             # bm25 (built in; the same results pages as the original's Lucene) | pyserini (the
+                         # original's Anserini engine: needs Java 11+, pyserini 0.17, pyjnius)
 cache_dir: null          # search index cache (null = $GENDGRL_CACHE/webshop/search or ~/.cache/gendgrl/...)
 # goal splits: test [0, 500), validation [500, 1500), train [1500, N); the paper evaluates train on
 # [1500, 2000) (train_eval). On a generated catalogue the boundaries shrink with the goal count

@@ -1,6 +1,9 @@
 # @package _global_
 # What env=webshop changes in other groups (train.yaml composes this after callbacks and protocol):
 # validation rollouts on goals instead of levels, and gen_dgrl's 32-step gradient accumulation.
+# `callbacks.webshop_evaluation.every_n_epochs=N` evaluates every N epochs; the best checkpoint and early
+# stopping follow it (conf/callbacks/default.yaml: only evaluation epochs are read, patience counts
+# evaluations), as on Procgen.
 callbacks:
   online_evaluation: null   # Procgen's level rollouts
   webshop_evaluation:

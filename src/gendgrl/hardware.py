@@ -153,7 +153,7 @@ def resolve_precision(
             )
         return PrecisionChoice(requested, "16-mixed", "GPU without bf16: fp16 autocast with a loss scaler")
     if accelerator not in ("cpu", "auto"):
-        return PrecisionChoice(requested, "32-true", f"accelerator {accelerator!r}: bf16 never measured there")
+        return PrecisionChoice(requested, "32-true", f"accelerator {accelerator!r}: bf16 not measured there")
     cpu = cpu or cpu_info()
     if not bf16_validated:
         return PrecisionChoice(

@@ -71,6 +71,7 @@ def run(
     seed: int = 0,
     threads: int | None = None,
     precision: str = "auto",
+    train_levels: int = 200,
 ) -> dict[str, Any]:
     from gendgrl import hardware
     from gendgrl.collect import collect
@@ -99,12 +100,13 @@ def run(
         f"training-level score {meta.get('score', float('nan')):.2f})"
     )
 
-    print(f"[2/4] collecting {transitions} transitions on training levels [0, 200)")
+    print(f"[2/4] collecting {transitions} transitions on training levels [0, {train_levels})")
     collection = collect(
         _compose(
             "collect",
             [
                 "recipe=expert",
+                f"recipe.levels.stop={train_levels}",
                 f"recipe.num_transitions={transitions}",
                 f"env.game={game}",
                 f"checkpoint={checkpoint}",
@@ -118,14 +120,15 @@ def run(
         )
     )
     stage_seconds["collect"] = time.time() - started
-    train_levels = procgen.LevelSplit("train", 0, 200)
-    random_train = _random_baseline(game, train_levels, eval_episodes, seed)
+    train_split = procgen.LevelSplit("train", 0, train_levels)
+    random_train = _random_baseline(game, train_split, eval_episodes, seed)
 
     print(f"[3/4] training BC offline on {collection['transitions']} transitions ({epochs} epochs max)")
     overrides = [
         "algo=bc",
         "dataset=procgen_expert_1m",  # category 1M_E: the folder the expert recipe wrote
         f"env.game={game}",
+        f"env.splits.train.stop={train_levels}",
         f"paths.data_dir={data_dir}",
         f"paths.output_dir={out / 'bc'}",
         f"seed={seed}",
@@ -151,7 +154,7 @@ def run(
     random_test = _random_baseline(game, test_levels, eval_episodes, seed + 1)
     # the online policy itself, for comparison
     behaviour = load_policy(checkpoint, game, precision=_PPO_PRECISION[precision], seed=seed)
-    behaviour_train = procgen.evaluate(behaviour, game, train_levels, eval_episodes, num_envs=32, seed=seed)
+    behaviour_train = procgen.evaluate(behaviour, game, train_split, eval_episodes, num_envs=32, seed=seed)
     behaviour_test = procgen.evaluate(behaviour, game, test_levels, eval_episodes, num_envs=32, seed=seed + 1)
     stage_seconds["evaluate_baselines"] = time.time() - mark
 
@@ -186,7 +189,7 @@ def run(
         "precision": resolved.to_dict(),
         "threads": thread_choice.to_dict(),
     }
-    _print_table(game, rows)
+    _print_table(game, rows, train_levels)
     summary["plot"] = str(_plot(out / "quickstart.png", game, rows))
     from gendgrl.utils import atomic_write_json
 
@@ -201,11 +204,11 @@ def run(
     return summary
 
 
-def _print_table(game: str, rows: dict[str, tuple[float, float | None]]) -> None:
+def _print_table(game: str, rows: dict[str, tuple[float, float | None]], train_levels: int) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"quickstart: {game}, train levels [0, 200), test levels [250, 2^31)")
+    table = Table(title=f"quickstart: {game}, train levels [0, {train_levels}), test levels [250, 2^31)")
     for col in ("policy", "train return", "test return", "gap (train - test)"):
         table.add_column(col)
     for name, (train, test) in rows.items():
@@ -253,6 +256,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--train-levels", type=int, default=200, help="the data's levels: [0, N) (the paper: 200)"
+    )
+    parser.add_argument(
         "--threads", type=int, default=None, help="torch threads (default: the CPUs this process may use)"
     )
     parser.add_argument(
@@ -269,6 +275,7 @@ def main(argv: list[str] | None = None) -> None:
         args.epochs,
         args.eval_episodes,
         seed=args.seed,
+        train_levels=args.train_levels,
         threads=args.threads,
         precision=args.precision,
     )

@@ -40,6 +40,13 @@ def validate(cfg: DictConfig) -> type:
         if cfg.env.normalization not in procgen.NORMALIZATION:
             valid = ", ".join(procgen.NORMALIZATION)
             raise ConfigError(f"unknown env.normalization {cfg.env.normalization!r}; valid: {valid}")
+    if cfg.env.name == "webshop":  # env.search, env.tagger: before any catalogue is loaded
+        from gendgrl.envs.webshop.factory import WebShopConfigError, check_env
+
+        try:
+            check_env(cfg.env)
+        except WebShopConfigError as err:
+            raise ConfigError(str(err)) from err
     algo_cls = get_class(module_config(cfg)._target_)
     if cfg.env.name not in algo_cls.supported_envs:
         raise ConfigError(

@@ -72,8 +72,9 @@ class PeriodicEvaluation(L.Callback):
         if not evaluates_at(epoch, self.every_n_epochs):
             return
         for name, value in self.evaluate(pl_module, epoch).items():
-            # Logged from the callback so ModelCheckpoint/EarlyStopping see it in this same hook.
-            pl_module.log(name, value, on_epoch=True, prog_bar=name == self.prog_bar_metric)
+            # Logged from the callback so ModelCheckpoint/EarlyStopping see it in this same hook; one value
+            # per evaluation (batch_size: nothing to infer from a text batch).
+            pl_module.log(name, value, on_epoch=True, prog_bar=name == self.prog_bar_metric, batch_size=1)
 
 
 def _monitor_interval(callback: L.Callback) -> int | None:

@@ -241,9 +241,21 @@ def _publish(temp: Path, store_dir: Path, overwrite: bool) -> None:
         os.replace(temp, store_dir)
 
 
-def _check_destination(store_dir: Path, overwrite: bool) -> None:
+def _check_destination(store_dir: Path, overwrite: bool, src_dir: Path | None = None) -> None:
     if store_dir.exists() and not overwrite:
         raise StoreError(f"{store_dir} already exists; delete it or pass --overwrite / overwrite=True")
+    if src_dir is not None and src_dir.resolve().is_relative_to(store_dir.resolve()):
+        # publishing replaces store_dir as a whole: the source episodes would be deleted with it
+        raise StoreError(
+            f"the store folder {store_dir} is (or holds) the source folder {src_dir}: writing the store "
+            "there would delete the episode files; choose a store folder outside the source folder"
+        )
+    if overwrite and store_dir.is_dir() and not is_store(store_dir) and any(store_dir.iterdir()):
+        # --overwrite replaces a store; a typo'd path (data/, ~) must not be deleted as if it were one
+        raise StoreError(
+            f"{store_dir} is a non-empty folder that is not an episode store (no meta.json); --overwrite "
+            "replaces only a store: choose a new or empty store folder (or delete this one yourself)"
+        )
     for parent in store_dir.absolute().parents:  # the first one that exists must be a folder we can use
         if parent.exists():
             if not parent.is_dir():
@@ -308,12 +320,12 @@ def convert_episodes(
     """
     src_dir, store_dir = Path(src_dir), Path(store_dir)
     if not (exist_ok and is_store(store_dir)):
-        _check_destination(store_dir, overwrite)
+        _check_destination(store_dir, overwrite, src_dir)
     store_dir.parent.mkdir(parents=True, exist_ok=True)
     with store_lock(store_dir):
         if exist_ok and not overwrite and is_store(store_dir):
             return EpisodeStore.open(store_dir)  # built meanwhile by another process
-        _check_destination(store_dir, overwrite)
+        _check_destination(store_dir, overwrite, src_dir)
         return _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every)
 
 

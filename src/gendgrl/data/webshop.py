@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import random
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -30,10 +31,13 @@ import lightning as L
 import numpy as np
 import torch
 
+from gendgrl.data.locking import store_lock
+from gendgrl.data.store import StoreError, _publish, _temp_folder
 from gendgrl.data.webshop_episodes import (
     WebShopEpisode,
     WebShopEpisodeError,
     iter_episodes,
+    parse_line,
     process_goal,
     write_episodes,
 )
@@ -105,6 +109,21 @@ def convert_webshop(
     src, dst = Path(src), Path(dst)
     if is_webshop_store(dst) and not overwrite:
         raise WebShopStoreError(f"{dst} already holds a WebShop store; pass --overwrite to replace it")
+    if dst.exists() and not dst.is_dir():
+        raise WebShopStoreError(f"{dst} is a file; a store is a folder: choose another destination")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    # One builder per destination (`store_lock`): a second conversion waits, then finds the store; the
+    # store is built in a hidden folder and renamed into place, so a killed conversion leaves the old store
+    # (or none), never new episodes beside old goal indices.
+    with store_lock(dst):
+        if is_webshop_store(dst) and not overwrite:
+            raise WebShopStoreError(f"{dst} already holds a WebShop store (written meanwhile by another "
+                                    "conversion); pass --overwrite to replace it")  # fmt: skip
+        return _convert_webshop(src, dst, shop, instructions, skip_bad, overwrite, replay_env)
+
+
+def _convert_webshop(src, dst, shop, instructions, skip_bad, overwrite, replay_env) -> dict:
+    """The body of :func:`convert_webshop`, under the destination's lock."""
     if instructions is None:
         if shop is None:
             raise WebShopStoreError(
@@ -146,8 +165,9 @@ def convert_webshop(
         raise WebShopStoreError(
             f"{src}: no usable episodes" + (f" ({len(skipped)} skipped)" if skipped else "")
         )
-    dst.mkdir(parents=True, exist_ok=True)
-    write_episodes(dst / EPISODES_FILE, episodes)
+    temp = _temp_folder(dst)
+    shutil.rmtree(temp, ignore_errors=True)  # a killed conversion's leftovers (we hold the lock)
+    temp.mkdir()
     meta = {
         "format": STORE_FORMAT,
         "version": STORE_VERSION,
@@ -159,20 +179,69 @@ def convert_webshop(
         "skipped": skipped,
         "shop": shop.describe() if shop is not None else None,
     }
-    atomic_write_json(dst / META_FILE, meta)  # last: a store exists only once it is complete
+    try:
+        write_episodes(temp / EPISODES_FILE, episodes)
+        atomic_write_json(temp / META_FILE, meta)
+        if dst.exists() and not any(dst.iterdir()):
+            dst.rmdir()  # an empty folder made beforehand is no store to keep
+        _publish(temp, dst, overwrite)
+    except StoreError as exc:
+        shutil.rmtree(temp, ignore_errors=True)
+        raise WebShopStoreError(f"{exc} (it is not a WebShop store)") from None
+    except BaseException:
+        shutil.rmtree(temp, ignore_errors=True)
+        raise
     return meta
 
 
 def _lines_with_numbers(src: Path) -> Iterator[tuple[int, Any]]:
-    """(line number, thunk parsing it) so that a bad line can be skipped without stopping the stream."""
+    """(line number, thunk parsing it) so that a bad line can be skipped without stopping the stream.
+    A line that is not UTF-8 is such a bad line too (its thunk raises)."""
     if not src.is_file():
         raise WebShopStoreError(f"{src}: no such file (a WebShop dataset is one .jsonl file)")
-    from gendgrl.data.webshop_episodes import parse_line
-
-    with src.open(encoding="utf-8") as f:
-        for number, line in enumerate(f, start=1):
+    with src.open("rb") as f:
+        for number, raw in enumerate(f, start=1):
+            try:
+                line = raw.decode("utf-8").removeprefix("\ufeff")  # a BOM: Windows editors write one
+            except UnicodeDecodeError as exc:
+                message = (f"{src}:{number}: byte {raw[exc.start]:#04x} at column {exc.start + 1} is not "
+                           "UTF-8 (re-save the file as UTF-8)")  # fmt: skip
+                yield number, (lambda message=message: _raise(WebShopEpisodeError(message)))
+                continue
             if line.strip():
                 yield number, (lambda line=line, number=number: parse_line(line, f"{src}:{number}"))
+
+
+def _raise(exc: Exception):
+    raise exc
+
+
+def _read_meta(path: Path) -> dict:
+    """A store's meta.json, checked for what the store reads (a hand-edited or foreign file fails here)."""
+    again = (
+        "convert the JSONL file again (gendgrl-dataset convert --format webshop SRC.jsonl DST --overwrite)"
+    )
+    try:
+        meta = json.loads((path / META_FILE).read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise WebShopStoreError(f"{path / META_FILE} is not valid JSON ({exc}); {again}") from None
+    if not isinstance(meta, dict):
+        raise WebShopStoreError(
+            f"{path / META_FILE} holds a JSON {type(meta).__name__}, not an object; {again}"
+        )
+    if meta.get("format") != STORE_FORMAT or meta.get("version") != STORE_VERSION:
+        raise WebShopStoreError(f"{path}: unknown store format {meta.get('format')!r} "
+                                f"v{meta.get('version')}; {again}")  # fmt: skip
+    num_goals, goals = meta.get("num_goals"), meta.get("goal_indices")
+    if isinstance(num_goals, bool) or not isinstance(num_goals, int) or num_goals < 1:
+        raise WebShopStoreError(f"{path / META_FILE}: num_goals {num_goals!r} is not a goal count; {again}")
+    if not isinstance(goals, list) or not all(
+        isinstance(g, int) and not isinstance(g, bool) and 0 <= g < num_goals for g in goals
+    ):
+        raise WebShopStoreError(
+            f"{path / META_FILE}: goal_indices must be a list of goal indices in [0, {num_goals}); {again}"
+        )
+    return meta
 
 
 class WebShopStore:
@@ -183,11 +252,11 @@ class WebShopStore:
                 f"{self.path} is not a WebShop store (no {META_FILE} + {EPISODES_FILE}); make one with "
                 "gendgrl-dataset convert --format webshop SRC.jsonl DST"
             )
-        self.meta = json.loads((self.path / META_FILE).read_text())
-        if self.meta.get("format") != STORE_FORMAT or self.meta.get("version") != STORE_VERSION:
-            raise WebShopStoreError(f"{self.path}: unknown store format {self.meta.get('format')!r} "
-                                    f"v{self.meta.get('version')}; convert the JSONL file again")  # fmt: skip
-        self.episodes = list(iter_episodes(self.path / EPISODES_FILE))
+        self.meta = _read_meta(self.path)
+        try:
+            self.episodes = list(iter_episodes(self.path / EPISODES_FILE))
+        except WebShopEpisodeError as exc:
+            raise WebShopStoreError(f"{exc} (the store is damaged: convert its JSONL file again)") from None
         self.goal_indices = list(self.meta["goal_indices"])
         if len(self.episodes) != len(self.goal_indices):
             raise WebShopStoreError(f"{self.path}: {len(self.episodes)} episodes but "
@@ -354,6 +423,12 @@ class WebShopDataModule(L.LightningDataModule):
         self.check_available()
         if is_webshop_store(self.store_dir):
             return
+        self.store_dir.parent.mkdir(parents=True, exist_ok=True)
+        with store_lock(self.store_dir):  # a sweep's jobs: one generates and converts, the others wait
+            if not is_webshop_store(self.store_dir):
+                self._build()
+
+    def _build(self) -> None:
         if self.generate and not (self.raw_file and self.raw_file.is_file()):
             from gendgrl.data.webshop_recipes import run_recipe
 

@@ -1,7 +1,7 @@
 """`gendgrl-dataset` for WebShop JSONL files (gendgrl.data.cli dispatches here).
 
 gendgrl-dataset convert --format webshop SRC.jsonl STORE_DIR [--catalogue DIR | --num-products N]
-    [--goals human_goals.json] [--tagger auto] [--skip-bad] [--overwrite]
+    [--goals human_goals.json] [--tagger spacy] [--skip-bad] [--overwrite]
 gendgrl-dataset info STORE_DIR [--json]        (a WebShop store is recognized by its meta.json)
 
 The catalogue (real WebShop files, or the generated one) gives the goals the episodes are mapped to and the
@@ -27,7 +27,7 @@ def add_convert_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--catalogue-seed", type=int, default=0)
     group.add_argument("--price-seed", type=int, default=0)
     group.add_argument(
-        "--tagger", default="auto", help="reward POS tagger: auto | spacy | textblob | heuristic"
+        "--tagger", default="spacy", help="reward POS tagger: spacy | textblob | heuristic | auto"
     )
     group.add_argument("--goals", default=None, help="human_goals.json: map episodes to goals by this list")
 

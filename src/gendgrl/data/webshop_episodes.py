@@ -19,6 +19,7 @@ API (small on purpose; the web app's recorder uses it too):
     WebShopEpisode(states, available_actions, action_idxs, actions, rewards=None, images=None, extra={})
     validate_record(record, where) -> None          # raises WebShopEpisodeError naming the field and the fix
     read_episodes(path) -> list[WebShopEpisode]     # iter_episodes(path) streams them
+    iter_lines(path) -> (line number, text)         # the non-blank lines, decoding errors reported
     parse_line(line, where) -> WebShopEpisode       # one JSONL line (validated)
     write_episodes(path, episodes)                  # atomic: readers see the old file or the whole new one
     append_episode(path, episode)                   # one line under an exclusive lock (concurrent writers)
@@ -63,6 +64,18 @@ def process_goal(state: str) -> str:
     return state
 
 
+def _json_type(value: Any) -> str:
+    names = {
+        type(None): "null",
+        bool: "boolean",
+        str: "string",
+        dict: "object",
+        int: "number",
+        float: "number",
+    }
+    return names.get(type(value), type(value).__name__)
+
+
 def _is_number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
@@ -79,13 +92,19 @@ def validate_record(record: Any, where: str = "<episode>") -> None:
         raise WebShopEpisodeError(f"{where}: 'states' must be a non-empty list of strings")
     n = len(states)
     for key in FIELDS[1:]:
-        if key in record and record[key] is not None:
-            if not isinstance(record[key], list) or len(record[key]) != n:
-                got = len(record[key]) if isinstance(record[key], list) else type(record[key]).__name__
-                raise WebShopEpisodeError(
-                    f"{where}: {key!r} has {got} entries but 'states' has {n}; the lists must be aligned "
-                    "(one entry per step, the page after the purchase not stored)"
-                )
+        value = record.get(key)
+        if value is None and key not in REQUIRED:
+            continue  # rewards / images: null or absent = not recorded
+        if not isinstance(value, list):  # e.g. null or a string where a list belongs
+            raise WebShopEpisodeError(
+                f"{where}: {key!r} must be a list with one entry per step, got a JSON "
+                f"{_json_type(value)}; {_RECORD_HINT}"
+            )
+        if len(value) != n:
+            raise WebShopEpisodeError(
+                f"{where}: {key!r} has {len(value)} entries but 'states' has {n}; the lists must be aligned "
+                "(one entry per step, the page after the purchase not stored)"
+            )
     for i, (acts, idx, action) in enumerate(
         zip(record["available_actions"], record["action_idxs"], record["actions"])
     ):
@@ -173,23 +192,56 @@ def parse_line(line: str, where: str = "<line>") -> WebShopEpisode:
     try:
         record = json.loads(line)
     except json.JSONDecodeError as exc:
+        # A last line without its newline is what a writer killed mid-line leaves.
+        torn = "" if line.endswith("\n") else " (the file's last line is incomplete: delete it)"
         raise WebShopEpisodeError(
-            f"{where}: not valid JSON ({exc.msg} at column {exc.colno}); {_RECORD_HINT}"
+            f"{where}: not valid JSON ({exc.msg} at column {exc.colno}){torn}; {_RECORD_HINT}"
+        ) from None
+    except RecursionError:  # json's decoder recurses once per nesting level
+        raise WebShopEpisodeError(
+            f"{where}: JSON nested too deeply to be an episode; {_RECORD_HINT}"
         ) from None
     return WebShopEpisode.from_record(record, where)
 
 
-def iter_episodes(path: str | os.PathLike) -> Iterator[WebShopEpisode]:
-    """Stream a JSONL file's episodes; blank lines are skipped; a bad line raises, naming path:line."""
+def iter_lines(path: str | os.PathLike) -> Iterator[tuple[int, str]]:
+    """(line number, text) of a JSONL file's non-blank lines, decoded as UTF-8 line by line, so that a
+    byte that is not UTF-8 (a binary file, a Latin-1 export) is reported with its line, not as a traceback.
+    A UTF-8 byte-order mark at the start (Windows editors write one) is dropped."""
     path = Path(path)
+    if path.is_dir():
+        raise WebShopEpisodeError(
+            f"{path} is a folder; a WebShop dataset is one .jsonl file, one episode a line"
+            + (
+                f" (this looks like a converted store: use {path / 'episodes.jsonl'})"
+                if (path / "episodes.jsonl").is_file()
+                else ""
+            )  # fmt: skip
+        )
     if not path.is_file():
         raise WebShopEpisodeError(
             f"{path}: no such file (a WebShop dataset is a .jsonl file, one episode a line)"
         )
-    with path.open(encoding="utf-8") as f:
-        for number, line in enumerate(f, start=1):
+    with path.open("rb") as f:
+        for number, raw in enumerate(f, start=1):
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise WebShopEpisodeError(
+                    f"{path}:{number}: byte {raw[exc.start]:#04x} at column {exc.start + 1} is not UTF-8 "
+                    "(a binary file, or text saved in another encoding: re-save it as UTF-8); "
+                    f"{_RECORD_HINT}"
+                ) from None
+            if number == 1:
+                line = line.removeprefix("\ufeff")
             if line.strip():
-                yield parse_line(line, f"{path}:{number}")
+                yield number, line
+
+
+def iter_episodes(path: str | os.PathLike) -> Iterator[WebShopEpisode]:
+    """Stream a JSONL file's episodes; blank lines are skipped; a bad line raises, naming path:line."""
+    for number, line in iter_lines(path):
+        yield parse_line(line, f"{path}:{number}")
 
 
 def read_episodes(path: str | os.PathLike) -> list[WebShopEpisode]:
@@ -207,9 +259,9 @@ def append_episode(path: str | os.PathLike, episode: WebShopEpisode) -> None:
     """Append one episode as one line, under an exclusive flock on the file.
 
     Concurrent appenders (processes or threads with their own open) never interleave: each takes the lock,
-    writes its whole line and fsyncs before releasing. A torn last line left by a crashed writer is closed
-    with
-    a newline first, so it stays one (reported) bad line instead of corrupting this record.
+    writes its whole line and fsyncs before releasing. A write that fails part-way (a full disk) is cut back
+    off, so the file is as it was. A torn last line left by a writer killed mid-line is closed with a newline
+    first, so it stays one (reported) bad line instead of corrupting this record.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -221,10 +273,14 @@ def append_episode(path: str | os.PathLike, episode: WebShopEpisode) -> None:
             size = os.fstat(fd).st_size
             if size and os.pread(fd, 1, size - 1) != b"\n":
                 data = b"\n" + data
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view) :]
-            os.fsync(fd)
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view) :]
+                os.fsync(fd)
+            except BaseException:  # a full disk or a signal mid-line: leave the file as it was
+                os.ftruncate(fd, size)
+                raise
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
     finally:

@@ -9,7 +9,8 @@ tables/*.{md,csv,tex} (per game in the layout of the paper's appendix tables, ag
 selection) and figures/*.{png,pdf} (named after the paper's figures). An incomplete sweep (a run missing,
 failed or unfinished, per game and seed) stops the report with the list, unless --allow-incomplete, which
 reports what is there and states every run and game it leaves out of an aggregate. PPO runs (gendgrl-ppo,
-also DIRs) are drawn as the online reference.
+also DIRs) are drawn as the online reference. WebShop runs get score and success-rate tables and the paper's
+WebShop figures (gendgrl.report.webshop).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from gendgrl.report import aggregate as agg
-from gendgrl.report import plots, tables
+from gendgrl.report import plots, tables, webshop
 from gendgrl.report.paper import compare
 from gendgrl.report.runs import ONLINE, IncompleteSweepError, check_completeness, find_runs, require_complete
 from gendgrl.report.select import select
@@ -48,14 +49,18 @@ def build_report(
     atomic_write_json(out / "completeness.json", completeness.to_dict())
     if not allow_incomplete:
         require_complete(completeness)
-    per_game = agg.per_game_rows(used)
-    aggregate, dropped = agg.aggregate_rows([r for r in used if r.dataset != ONLINE], reps, seed)
+    # WebShop runs have their own metrics (score, success rate) and figures; the rest is per game
+    shop_rows = webshop.rows([r for r in used if webshop.is_webshop(r)])
+    procgen_runs = [r for r in used if not webshop.is_webshop(r)]
+    per_game = agg.per_game_rows(procgen_runs)
+    aggregate, dropped = agg.aggregate_rows([r for r in procgen_runs if r.dataset != ONLINE], reps, seed)
     dropped = [c.describe() for c in completeness.problems] + completeness.duplicates + dropped
 
     seeds_per_block = Counter()
     for block in {r.block for r in runs}:
         seeds_per_block[block] = len({r.seed for r in runs if r.block == block})
-    all_tables = [tables.aggregate_table(aggregate), *tables.per_game_tables(per_game, seeds_per_block)]
+    all_tables = [tables.aggregate_table(aggregate)] if aggregate or not shop_rows else []
+    all_tables += [*tables.per_game_tables(per_game, seeds_per_block), *webshop.tables(shop_rows)]
     report: dict[str, Any] = {
         "roots": [str(r) for r in roots],
         "runs": len(used),
@@ -64,6 +69,7 @@ def build_report(
         "dropped": dropped,
         "aggregate": aggregate,
         "per_game": per_game,
+        "webshop": shop_rows,
     }
     if compare_with == "paper":
         report["compare_paper"] = compare(per_game)
@@ -77,7 +83,8 @@ def build_report(
         for suffix, text in (("md", table.markdown()), ("csv", table.csv()), ("tex", table.latex())):
             atomic_write_bytes(out / "tables" / f"{table.name}.{suffix}", text.encode())
     if figures:
-        figs = _figures(out / "figures", used, aggregate, per_game, reps, seed)
+        figs = _figures(out / "figures", procgen_runs, aggregate, per_game, reps, seed)
+        webshop.figures(figs, shop_rows)
         report["figures"] = [str(p) for p in figs.written]
         report["figures_skipped"] = figs.skipped
     atomic_write_json(out / "report.json", report)

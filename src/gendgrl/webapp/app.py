@@ -26,7 +26,7 @@ from gendgrl.data.webshop_episodes import WebShopEpisodeError, read_episodes
 from gendgrl.envs.webshop import pages
 from gendgrl.envs.webshop.env import Shop
 from gendgrl.webapp.replay import ReplayError, replay
-from gendgrl.webapp.shopping import ActionRefused, SessionStore, ShoppingSession, shopping_env
+from gendgrl.webapp.shopping import ActionRefused, SessionStore, ShoppingSession, is_index, shopping_env
 
 PLACEHOLDER_HOSTS = ("images.example.com",)  # the generated catalogue's image URLs (a reserved domain)
 _REWARD_PARTS = (("r_type", "product type"), ("r_att", "attributes"), ("r_option", "options"),
@@ -131,7 +131,7 @@ def create_app(
         args = request.values
         if args.get("goal", "") != "":
             text = args["goal"].strip()
-            if not text.isdigit() or int(text) >= len(shop.goals):
+            if not is_index(text) or int(text) >= len(shop.goals):
                 return refuse(f"unknown goal index {text!r}: this shop's goals are 0..{len(shop.goals) - 1}",
                               400)  # fmt: skip
             goal_index = int(text)
@@ -186,6 +186,9 @@ def create_app(
             text = (
                 f"The step limit ({session.env.step_limit}) was reached before buying: nothing was recorded."
             )
+        elif result["saved"].error is not None:
+            text = (f"Reward {result['reward']:.3f}. <b class=\"error\">Not saved</b>: appending to the "
+                    f"record file failed ({_e(result['saved'].error)}).")  # fmt: skip
         elif result["saved"].path is None:
             text = f"Reward {result['reward']:.3f}. Recording is off: this episode was not saved."
         else:
@@ -218,19 +221,26 @@ def create_app(
                     f"no replay file {file_index}: there are {len(replay_files)}", 404, url_for("replay_list")
                 )
             )
+        try:
+            return episodes_of(file_index)
+        except WebShopEpisodeError as err:
+            abort(refuse(str(err), 422, url_for("replay_list")))
+
+    def episodes_of(file_index: int):
         path = replay_files[file_index]
         if not path.exists() and path == record_path:
             return path, []
-        try:
-            return path, read_episodes(path)
-        except WebShopEpisodeError as err:
-            abort(refuse(str(err), 422, url_for("replay_list")))
+        return path, read_episodes(path)
 
     @app.get("/replay")
     def replay_list():
         blocks = []
         for f in range(len(replay_files)):
-            path, episodes = load(f)
+            try:
+                path, episodes = episodes_of(f)
+            except WebShopEpisodeError as err:  # one bad file: say so in its block, list the others
+                blocks.append(f'<h3><code>{_e(replay_files[f])}</code></h3><p class="error">{_e(err)}</p>')
+                continue
             rows = "".join(
                 f'<li><a class="episode" href="{url_for("replay_page", file_index=f, episode_index=e)}">'
                 f"episode {e}</a>: {len(ep)} steps, reward "
@@ -257,7 +267,7 @@ def create_app(
             return refuse(f"{path}, episode {episode_index}: {err}", 422, url_for("replay_list"))
         last = len(run.frames) - 1
         text = request.args.get("step", "0")
-        if not text.isdigit() or int(text) > last:
+        if not is_index(text) or int(text) > last:
             return refuse(f"step {text!r} is not a step of this episode (0..{last})", 400,
                           url_for("replay_page", file_index=file_index,
                                   episode_index=episode_index))  # fmt: skip

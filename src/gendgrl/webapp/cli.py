@@ -17,13 +17,13 @@ from gendgrl.data.webshop_episodes import WebShopEpisodeError, iter_episodes
 
 
 def _port(text: str) -> int:
-    if not text.isdigit() or not 0 <= int(text) <= 65535:
+    if not (text.isascii() and text.isdigit()) or not 0 <= int(text) <= 65535:  # not "²"
         raise argparse.ArgumentTypeError(f"port must be 0..65535 (0: any free port), got {text!r}")
     return int(text)
 
 
 def _goal(text: str) -> int:
-    if not text.isdigit():
+    if not (text.isascii() and text.isdigit()):
         raise argparse.ArgumentTypeError(f"goal must be a goal index (0, 1, ...), got {text!r}")
     return int(text)
 

@@ -82,7 +82,7 @@ def find_goal(shop: Shop, episode: WebShopEpisode) -> int:
     first = episode.states[0]
     if "goal_index" in episode.extra:
         index = episode.extra["goal_index"]
-        if not isinstance(index, int) or not 0 <= index < len(shop.goals):
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(shop.goals):
             raise ReplayError(
                 f"the episode's goal_index {index!r} is not a goal of this shop (0..{len(shop.goals) - 1}); "
                 "replay it with the catalogue that recorded it"

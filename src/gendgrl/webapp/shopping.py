@@ -28,6 +28,11 @@ from gendgrl.envs.webshop.env import Shop, WebShopEnv
 _SHARED = threading.Lock()  # the shop's search index and tagger serve every session: one step at a time
 
 
+def is_index(text: str) -> bool:
+    """ASCII digits only: str.isdigit() also accepts '²' and other digits that int() refuses."""
+    return text.isascii() and text.isdigit()
+
+
 class ActionRefused(ValueError):
     """A request that does not name an action of the current page; `status` is the HTTP status to answer."""
 
@@ -58,6 +63,7 @@ class Saved:
 
     path: Path | None  # None: recording is off
     episodes: int | None = None  # how many episodes the file held right after this one was appended
+    error: str | None = None  # recording was on, but appending failed (the file is left as it was)
 
 
 @dataclass
@@ -92,7 +98,7 @@ class ShoppingSession:
         """(what the env is stepped with, what the episode records) for a request's fields; raises
         ActionRefused naming what is wrong."""
         step = form.get("step")
-        if step is None or not step.isdigit():
+        if step is None or not is_index(step):
             raise ActionRefused(
                 f"the request has no valid 'step' field (got {step!r}); use the page's controls"
             )
@@ -113,6 +119,8 @@ class ShoppingSession:
                 raise ActionRefused("the search box is empty; type what you are looking for")
             if "[" in query or "]" in query:
                 raise ActionRefused(f"a search cannot contain '[' or ']' (got {query!r})")
+            if not query.isprintable():  # a NUL or an escape code would go into the record's states
+                raise ActionRefused(f"a search cannot contain control characters (got {query!r})")
             action = f"search[{query}]"
             return action, action
         click = form.get("click")
@@ -139,7 +147,10 @@ class ShoppingSession:
             self.actions.append(recorded)
             self.rewards.append(float(reward))
             if terminated:
-                saved = self._save()
+                try:
+                    saved = self._save()
+                except OSError as err:  # a full disk, a file made read-only: say so, do not answer 500
+                    saved = Saved(None, error=f"{self.record_path}: {err.strerror or err}")
                 self.result = {"reward": reward / env.reward_scale, "reward_info": info["reward_info"],
                                "saved": saved, "truncated": False}  # fmt: skip
             elif truncated:  # the step limit: nothing bought, nothing recorded

@@ -9,6 +9,7 @@ page).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import random
 import re
@@ -74,6 +75,13 @@ class Shop:
     @property
     def product_prices(self) -> dict[str, float]:
         return self.goals.product_prices
+
+    @functools.cached_property
+    def item_names(self) -> tuple[dict[str, str], dict[str, str]]:
+        """(lower asin -> lower title, lower title -> lower asin) for 'click[item - <title>]' actions; built
+        once per shop, so the environments and web-app sessions over it share the two dictionaries."""
+        asin_to_name = {p["asin"].lower(): p["Title"].lower() for p in self.catalogue.products}
+        return asin_to_name, {v: k for k, v in asin_to_name.items()}
 
     def describe(self) -> dict:
         """What a result depends on, for run records: catalogue hash, goal settings, search index, tagger."""
@@ -172,8 +180,7 @@ class WebShopEnv:
         self._done = False
         self.steps = 0
         if click_item_name:
-            self._asin_to_name = {p["asin"].lower(): p["Title"].lower() for p in shop.catalogue.products}
-            self._name_to_asin = {v: k for k, v in self._asin_to_name.items()}
+            self._asin_to_name, self._name_to_asin = shop.item_names  # shared, read-only
 
     @classmethod
     def baseline(cls, shop: Shop, split: GoalSplit | None = None, **kwargs) -> WebShopEnv:

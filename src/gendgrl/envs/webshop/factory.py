@@ -17,10 +17,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from gendgrl.envs.webshop.catalogue import load_catalogue
 from gendgrl.envs.webshop.env import Shop, WebShopEnv
-from gendgrl.envs.webshop.generator import default_catalogue_dir
+from gendgrl.envs.webshop.generator import cache_root, default_catalogue_dir
 from gendgrl.envs.webshop.goals import GoalSplit
 from gendgrl.envs.webshop.queries import make_query_fn
+from gendgrl.envs.webshop.search import PyseriniSearch, pyserini_available
+from gendgrl.envs.webshop.tagger import DEFAULT_TAGGER, TAGGER_NAMES
+
+SEARCH_BACKENDS = ("bm25", "pyserini")
 
 
 class WebShopConfigError(ValueError):
@@ -40,22 +45,53 @@ def catalogue_dir(env: Mapping[str, Any]) -> Path:
     return default_catalogue_dir(int(env.get("num_products") or 5000), int(env.get("catalogue_seed", 0)))
 
 
+def check_search(env: Mapping[str, Any]) -> str:
+    """`env.search`: bm25 (the built-in Lucene-equal ranking) or pyserini (the original's Anserini engine,
+    optional); refused before any catalogue is loaded when the value is unknown or pyserini cannot run."""
+    search = str(env.get("search") or "bm25")
+    if search not in SEARCH_BACKENDS:
+        choices = ", ".join(SEARCH_BACKENDS)
+        raise WebShopConfigError(f"env.search={search!r} is unknown; choose one of {choices}")
+    if search == "pyserini" and (reason := pyserini_available()) is not None:
+        raise WebShopConfigError(
+            f"env.search=pyserini cannot run here ({reason}); it needs Java 11+ on PATH, pyserini 0.17.0 "
+            "and pyjnius 1.9.0. Or use env.search=bm25: the same results pages "
+            "(benchmarks/bench_webshop_ranking.py)"
+        )
+    return search
+
+
+def check_env(env: Mapping[str, Any]) -> None:
+    """The env values that can be refused before a catalogue is loaded: the search backend, the tagger."""
+    check_search(env)
+    tagger = str(env.get("tagger") or DEFAULT_TAGGER)
+    if tagger not in TAGGER_NAMES:
+        raise WebShopConfigError(f"env.tagger={tagger!r} is unknown; choose one of {', '.join(TAGGER_NAMES)}")
+
+
 @functools.lru_cache(maxsize=4)
 def _shop(directory: str, num_products: int | None, human_goals: bool, price_seed: int, tagger: str,
-          cache_dir: str | None) -> Shop:  # fmt: skip
-    return Shop.from_dir(directory, num_products=num_products, human_goals=human_goals, price_seed=price_seed,
-                         tagger=tagger, cache_dir=cache_dir)  # fmt: skip
+          cache_dir: str | None, search: str) -> Shop:  # fmt: skip
+    catalogue = load_catalogue(directory, num_products=num_products, human_goals=human_goals)
+    engine = None  # Shop builds (or loads from the cache) its BM25 index
+    if search == "pyserini":
+        search_dir = Path(cache_dir) if cache_dir is not None else cache_root() / "search"
+        engine = PyseriniSearch.build(catalogue.products, cache_dir=search_dir)
+    return Shop(catalogue, human_goals=human_goals, price_seed=price_seed, tagger=tagger, cache_dir=cache_dir,
+                search_engine=engine)  # fmt: skip
 
 
 def make_shop(env: Mapping[str, Any]) -> Shop:
     real = bool(env.get("catalogue"))
+    search = check_search(env)
     return _shop(
         str(catalogue_dir(env)),
         env.get("num_products") if real else None,  # a generated catalogue is written at its size
         bool(env.get("human_goals", True)),
         int(env.get("price_seed", 0)),
-        str(env.get("tagger", "auto")),
+        str(env.get("tagger") or DEFAULT_TAGGER),
         str(env["cache_dir"]) if env.get("cache_dir") else None,
+        search,
     )
 
 
