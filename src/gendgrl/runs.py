@@ -7,7 +7,9 @@
 
 from __future__ import annotations
 
+import fcntl
 import logging
+import os
 import shutil
 import zipfile
 from pathlib import Path
@@ -44,6 +46,7 @@ def check_run_config(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key)
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the paper evaluates 100 episodes)")
+    _check_counts(cfg)
     max_epochs = OmegaConf.select(cfg, "trainer.max_epochs")
     if max_epochs is not None and (not isinstance(max_epochs, int) or (max_epochs < 1 and max_epochs != -1)):
         raise ConfigError(
@@ -69,6 +72,38 @@ def check_run_config(cfg: DictConfig) -> None:
         raise ConfigError(str(exc)) from None
 
 
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
+# counts that otherwise fail deep inside the data loader or a callback's constructor (a traceback), or,
+# for steps_per_epoch=0, silently mean "a full pass": key -> what the value is for
+_COUNTS = {
+    "dataset.batch_size": "transitions per batch",
+    "dataset.steps_per_epoch": "training steps per epoch, or null for one pass over the data",
+    "callbacks.online_evaluation.episodes": "validation episodes per evaluation",
+    "callbacks.online_evaluation.num_envs": "parallel validation environments",
+    "callbacks.online_evaluation.every_n_epochs": "epochs between validations",
+}
+
+
+_ABSENT = object()
+
+
+def _check_counts(cfg: DictConfig) -> None:
+    for key, meaning in _COUNTS.items():
+        value = OmegaConf.select(cfg, key, default=_ABSENT)
+        if value is _ABSENT or (value is None and key == "dataset.steps_per_epoch"):
+            continue  # not this dataset's or callback's key (or a removed callback); null = a full pass
+        if not _is_count(value):
+            raise ConfigError(f"{key}={value!r}: must be an integer >= 1 ({meaning})")
+    threads = cfg.get("threads")
+    if threads is not None and not (isinstance(threads, int) and not isinstance(threads, bool)):
+        raise ConfigError(
+            f"threads={threads!r}: must be an integer >= 1, or null (one per CPU this process may use)"
+        )
+
+
 def check_checkpoint(path: str | Path) -> str:
     """`path` must be a checkpoint written by a training run (Lightning's zip with loops and weights)."""
     path = Path(path)
@@ -87,6 +122,38 @@ def check_checkpoint(path: str | Path) -> str:
     if not isinstance(state, dict) or missing:
         raise ConfigError(f"ckpt_path {path} is not a training checkpoint (it lacks {missing}); {hint}")
     return str(path)
+
+
+_claimed: dict[str, int] = {}  # run folder -> the descriptor holding its lock, for this process's life
+
+
+def claim_run_folder(out: str | Path) -> None:
+    """Only one process trains in a run folder at a time.
+
+    Two (a job submitted twice, a requeue overlapping its old job) would interleave checkpoints
+    (``epoch000-v1.ckpt``), resume from each other's ``last.ckpt`` and overwrite each other's results.json,
+    and ``overwrite=true`` would delete a live run's files. An exclusive ``flock`` on
+    ``<parent>/.<name>.run.lock`` is held until the process ends (the kernel releases it on any death, so a
+    killed run never blocks its resume); the same process may claim the folder again.
+    """
+    out = Path(out)
+    key = str(out.resolve())
+    if key in _claimed:
+        return
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out.parent / f".{out.name}.run.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise ConfigError(
+            f"another process (pid {holder}) is training in {out}: wait for it to end (then resume with "
+            "ckpt_path=last), or pass another paths.output_dir or seed"
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, str(os.getpid()).encode(), 0)
+    _claimed[key] = fd
 
 
 def clean_run_folder(out: Path) -> list[str]:

@@ -36,7 +36,10 @@ def validate(cfg: DictConfig) -> type:
     if cfg.env.name not in SUPPORTED_ENVS:
         raise ConfigError(f"unknown env {cfg.env.name!r}; valid choices: {', '.join(SUPPORTED_ENVS)}")
     if cfg.env.name == "procgen":
-        procgen.check_game(cfg.env.game)
+        try:
+            procgen.check_game(cfg.env.game)
+        except ValueError as err:
+            raise ConfigError(f"env.game: {err}") from None
         if cfg.env.normalization not in procgen.NORMALIZATION:
             valid = ", ".join(procgen.NORMALIZATION)
             raise ConfigError(f"unknown env.normalization {cfg.env.normalization!r}; valid: {valid}")
@@ -74,11 +77,15 @@ def module_config(cfg: DictConfig) -> DictConfig:
     if cfg.env.name != "webshop":
         return cfg.algo.module
     if cfg.algo.get("webshop_module") is None:
+        why = (
+            "its loss needs a fixed action space, and each WebShop state has its own action set"
+            if cfg.algo.name == "iql"
+            else "one WebShop state is up to 512 tokens, so a causal transformer's context cannot hold "
+            "several (state, action) pairs"
+        )
         raise ConfigError(
-            f"algorithm {cfg.algo.name!r} does not support env 'webshop' (it supports: bc, bcq, cql). As in "
-            "the paper, sequence models (dt, bct) are left out: one WebShop state is up to 512 tokens, so a "
-            "causal transformer's context cannot hold several (state, action) pairs; IQL needs a fixed "
-            "action space"
+            f"algorithm {cfg.algo.name!r} does not support env 'webshop' (it supports: bc, bcq, cql); as in "
+            f"the paper it is left out: {why}"
         )
     return cfg.algo.webshop_module
 
@@ -143,6 +150,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     algo_cls = validate(cfg)
     precision, threads = resolve_hardware(cfg)  # before any data is loaded: a bad value fails here
     out = Path(cfg.paths.output_dir)
+    runs.claim_run_folder(out)  # one process per run folder, before overwrite may remove anything
     results_path = out / "results.json"
     if cfg.get("overwrite", False):
         if cfg.ckpt_path is not None:
@@ -180,9 +188,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if hasattr(module, "configure_from_data"):
         datamodule.setup()
         module.configure_from_data(datamodule)
-    callbacks = [instantiate(c, _convert_="all") for c in cfg.callbacks.values() if c is not None]
-    callbacks += runs.training_callbacks(cfg, out)  # preemption, exact-resume RNG, NaN/inf-loss stop
     loggers = [instantiate(lg, _convert_="all") for lg in cfg.logger.values() if lg is not None]
+    callbacks = [
+        instantiate(c, _convert_="all")
+        for c in cfg.callbacks.values()
+        # LearningRateMonitor refuses to run without a logger (logger=none)
+        if c is not None and (loggers or not str(c.get("_target_", "")).endswith("LearningRateMonitor"))
+    ]
+    callbacks += runs.training_callbacks(cfg, out)  # preemption, exact-resume RNG, NaN/inf-loss stop
     trainer: L.Trainer = instantiate(
         cfg.trainer,
         precision=precision.resolved,

@@ -48,9 +48,10 @@ def test_q_learning_algorithms_train_and_report(tmp_path, catalogue_1k, algo):
 
 
 def test_sequence_models_are_refused_on_webshop(tmp_path, catalogue_1k):
-    for algo in ("dt", "bct", "iql"):
-        with pytest.raises(ConfigError, match=f"algorithm '{algo}' does not support env 'webshop'"):
+    for algo, reason in (("dt", "512 tokens"), ("bct", "512 tokens"), ("iql", "fixed action space")):
+        with pytest.raises(ConfigError, match=f"algorithm '{algo}' does not support env 'webshop'") as err:
             validate(webshop_config(tmp_path, catalogue_1k, algo=algo))
+        assert reason in str(err.value)
 
 
 @pytest.mark.slow  # ~40 s of CPU: 150 expert episodes, 5 epochs of a 1-layer BERT, 2 x 64 eval episodes

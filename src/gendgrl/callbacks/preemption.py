@@ -89,9 +89,17 @@ class Preemption(L.Callback):
         self.received: int | None = None  # the first signal caught, until it is acted on
         self.preempted: Preempted | None = None  # set once the checkpoint is written
         self._where: str | None = None
-        self._previous: dict[int, Any] = {}
+        self._previous: dict[int, Any] = {}  # at on_train_start: called after the checkpoint (chaining)
+        self._before_fit: dict[int, Any] = {}  # at setup: restored when fit ends
 
     # ----- installing and restoring the handlers ------------------------------------------------
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        # The handlers from before `fit`, restored at teardown. Not those seen at on_train_start: by then
+        # Lightning has installed its SIGTERM notifier (which only sets a flag), and restoring that after
+        # Lightning's own teardown would make SIGTERM during the final evaluation a no-op.
+        if threading.current_thread() is threading.main_thread():
+            self._before_fit = {signum: signal.getsignal(signum) for signum in self.signals}
+
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if threading.current_thread() is not threading.main_thread():
             log.warning("not in the main thread: preemption signals %s are not handled", self.signals)
@@ -101,9 +109,10 @@ class Preemption(L.Callback):
             signal.signal(signum, self._record)
 
     def teardown(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
-        for signum, handler in self._previous.items():
+        for signum in self._previous:
+            handler = self._before_fit.get(signum, self._previous[signum])
             signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
-        self._previous = {}
+        self._previous, self._before_fit = {}, {}
 
     def _record(self, signum: int, frame: FrameType | None) -> None:
         if self.received is None:

@@ -581,6 +581,11 @@ class EpisodeStore:
         meta_path = path / "meta.json"
         if not meta_path.exists():
             hint = " (an interrupted conversion; rerun it to resume)" if _temp_folder(path).exists() else ""
+            if path.suffix == ".jsonl" and path.is_file():  # a WebShop episode file, not a store
+                raise StoreError(
+                    f"{path} is a WebShop episode file, not a store. Convert it with "
+                    f"`gendgrl-dataset convert --format webshop {path} STORE_DIR`, then `info STORE_DIR`"
+                )
             raise StoreError(
                 f"{path} is not an episode store: no meta.json{hint}. Create one with "
                 f"`gendgrl-dataset convert SRC_DIR {path}`"

@@ -36,6 +36,7 @@ from gendgrl.data.store import StoreError, _publish, _temp_folder
 from gendgrl.data.webshop_episodes import (
     WebShopEpisode,
     WebShopEpisodeError,
+    decode_line,
     iter_episodes,
     parse_line,
     process_goal,
@@ -51,8 +52,8 @@ MAX_ACTIONS = 20  # larger action sets are reduced, as in the original
 NEXT_ACTION_SETS = ("current", "next")
 
 
-class WebShopStoreError(ValueError):
-    pass
+class WebShopStoreError(StoreError):
+    """A WebShop store cannot be built or opened. A StoreError, so that train.py reports it in one line."""
 
 
 def is_webshop_store(path: str | Path) -> bool:
@@ -201,15 +202,14 @@ def _lines_with_numbers(src: Path) -> Iterator[tuple[int, Any]]:
         raise WebShopStoreError(f"{src}: no such file (a WebShop dataset is one .jsonl file)")
     with src.open("rb") as f:
         for number, raw in enumerate(f, start=1):
+            where = f"{src}:{number}"
             try:
-                line = raw.decode("utf-8").removeprefix("\ufeff")  # a BOM: Windows editors write one
-            except UnicodeDecodeError as exc:
-                message = (f"{src}:{number}: byte {raw[exc.start]:#04x} at column {exc.start + 1} is not "
-                           "UTF-8 (re-save the file as UTF-8)")  # fmt: skip
-                yield number, (lambda message=message: _raise(WebShopEpisodeError(message)))
+                line = decode_line(raw, where).removeprefix("\ufeff")  # a BOM: Windows editors write one
+            except WebShopEpisodeError as exc:
+                yield number, (lambda exc=exc: _raise(exc))
                 continue
             if line.strip():
-                yield number, (lambda line=line, number=number: parse_line(line, f"{src}:{number}"))
+                yield number, (lambda line=line, where=where: parse_line(line, where))
 
 
 def _raise(exc: Exception):
@@ -403,9 +403,20 @@ class WebShopDataModule(L.LightningDataModule):
         self.transitions: list[dict] = []
 
     def check_available(self) -> None:
-        if is_webshop_store(self.store_dir) or self.generate or (self.raw_file and self.raw_file.is_file()):
-            return
         from gendgrl.data.modules import DatasetNotFoundError
+
+        if is_webshop_store(self.store_dir) or (self.raw_file and self.raw_file.is_file()):
+            return
+        if self.generate:
+            checkpoint = self.generate.get("checkpoint")
+            if self.generate.get("kind") == "il" and not (checkpoint and Path(checkpoint).is_file()):
+                raise DatasetNotFoundError(  # at start-up, not after the shop and the encoder are loaded
+                    f"dataset {self.name!r} is rolled out by a BC policy, but dataset.generate.checkpoint="
+                    f"{checkpoint!r} is not a file: train one with `python train.py env=webshop "
+                    "dataset=webshop_expert algo=bc`, then pass dataset.generate.checkpoint="
+                    "<run>/checkpoints/<best>.ckpt"
+                )
+            return
 
         hint = f"\nTo get it: {self.fetch_hint}" if self.fetch_hint else ""
         raise DatasetNotFoundError(
@@ -424,9 +435,14 @@ class WebShopDataModule(L.LightningDataModule):
         if is_webshop_store(self.store_dir):
             return
         self.store_dir.parent.mkdir(parents=True, exist_ok=True)
+        from gendgrl.data.webshop_recipes import RecipeError
+
         with store_lock(self.store_dir):  # a sweep's jobs: one generates and converts, the others wait
             if not is_webshop_store(self.store_dir):
-                self._build()
+                try:
+                    self._build()
+                except (RecipeError, WebShopEpisodeError) as exc:  # a one-line error in train.py
+                    raise WebShopStoreError(f"dataset {self.name!r}: {exc}") from None
 
     def _build(self) -> None:
         if self.generate and not (self.raw_file and self.raw_file.is_file()):

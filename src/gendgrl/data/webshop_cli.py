@@ -17,7 +17,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from gendgrl.data.webshop import WebShopStore, WebShopStoreError, convert_webshop
+from gendgrl.data.webshop import WebShopStore, WebShopStoreError, convert_webshop, is_webshop_store
 
 
 def add_convert_options(parser: argparse.ArgumentParser) -> None:
@@ -26,9 +26,8 @@ def add_convert_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--num-products", type=int, default=5000, help="generated catalogue size")
     group.add_argument("--catalogue-seed", type=int, default=0)
     group.add_argument("--price-seed", type=int, default=0)
-    group.add_argument(
-        "--tagger", default="spacy", help="reward POS tagger: spacy | textblob | heuristic | auto"
-    )
+    group.add_argument("--tagger", default="spacy", choices=("spacy", "textblob", "heuristic", "auto"),
+                       help="reward POS tagger")  # fmt: skip
     group.add_argument("--goals", default=None, help="human_goals.json: map episodes to goals by this list")
 
 
@@ -40,7 +39,10 @@ def env_config(args: argparse.Namespace) -> dict:
 
 
 def _load_goals(path: str) -> list[str]:
-    goals = json.loads(Path(path).read_text())
+    try:
+        goals = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise WebShopStoreError(f"--goals {path} is not valid JSON ({exc}); give human_goals.json") from None
     if not isinstance(goals, list) or not all(isinstance(g, str) for g in goals):
         raise WebShopStoreError(
             f"--goals {path}: expected a JSON list of instruction strings (human_goals.json)"
@@ -49,15 +51,26 @@ def _load_goals(path: str) -> list[str]:
 
 
 def convert(args: argparse.Namespace, console: Console) -> int:
-    from gendgrl.envs.webshop.factory import make_shop
+    from gendgrl.envs.webshop.factory import WebShopConfigError, make_shop
 
     src = Path(args.src_dir)
     if not src.is_file():
         raise FileNotFoundError(
             f"{src}: with --format webshop the source is one .jsonl file (one episode a line)"
         )
-    shop = make_shop(env_config(args))
+    # The cheap checks first: loading the shop builds its search index.
+    if args.num_products < 1:
+        raise WebShopStoreError(f"--num-products must be >= 1 (the generated catalogue's size), got "
+                                f"{args.num_products}")  # fmt: skip
+    if is_webshop_store(args.store_dir) and not args.overwrite:
+        raise WebShopStoreError(
+            f"{args.store_dir} already holds a WebShop store; pass --overwrite to replace it"
+        )
     instructions = _load_goals(args.goals) if args.goals else None
+    try:
+        shop = make_shop(env_config(args))
+    except WebShopConfigError as exc:
+        raise WebShopStoreError(str(exc)) from None
     meta = convert_webshop(src, args.store_dir, shop=shop, instructions=instructions, skip_bad=args.skip_bad,
                            overwrite=args.overwrite)  # fmt: skip
     console.print(

@@ -19,7 +19,7 @@ API (small on purpose; the web app's recorder uses it too):
     WebShopEpisode(states, available_actions, action_idxs, actions, rewards=None, images=None, extra={})
     validate_record(record, where) -> None          # raises WebShopEpisodeError naming the field and the fix
     read_episodes(path) -> list[WebShopEpisode]     # iter_episodes(path) streams them
-    iter_lines(path) -> (line number, text)         # the non-blank lines, decoding errors reported
+    iter_lines(path) -> (line number, text)         # the non-blank lines, bytes that are not UTF-8 named
     parse_line(line, where) -> WebShopEpisode       # one JSONL line (validated)
     write_episodes(path, episodes)                  # atomic: readers see the old file or the whole new one
     append_episode(path, episode)                   # one line under an exclusive lock (concurrent writers)
@@ -204,10 +204,21 @@ def parse_line(line: str, where: str = "<line>") -> WebShopEpisode:
     return WebShopEpisode.from_record(record, where)
 
 
+def decode_line(raw: bytes, where: str) -> str:
+    """One line's bytes as UTF-8; a byte that is not (a binary file, a Latin-1 export) is named, not a
+    traceback."""
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise WebShopEpisodeError(
+            f"{where}: byte {raw[exc.start]:#04x} at column {exc.start + 1} is not UTF-8 (a binary file, or "
+            "text saved in another encoding: re-save it as UTF-8)"
+        ) from None
+
+
 def iter_lines(path: str | os.PathLike) -> Iterator[tuple[int, str]]:
-    """(line number, text) of a JSONL file's non-blank lines, decoded as UTF-8 line by line, so that a
-    byte that is not UTF-8 (a binary file, a Latin-1 export) is reported with its line, not as a traceback.
-    A UTF-8 byte-order mark at the start (Windows editors write one) is dropped."""
+    """(line number, text) of a JSONL file's non-blank lines, decoded line by line (`decode_line`); a UTF-8
+    byte-order mark at the start (Windows editors write one) is dropped."""
     path = Path(path)
     if path.is_dir():
         raise WebShopEpisodeError(
@@ -224,14 +235,7 @@ def iter_lines(path: str | os.PathLike) -> Iterator[tuple[int, str]]:
         )
     with path.open("rb") as f:
         for number, raw in enumerate(f, start=1):
-            try:
-                line = raw.decode("utf-8")
-            except UnicodeDecodeError as exc:
-                raise WebShopEpisodeError(
-                    f"{path}:{number}: byte {raw[exc.start]:#04x} at column {exc.start + 1} is not UTF-8 "
-                    "(a binary file, or text saved in another encoding: re-save it as UTF-8); "
-                    f"{_RECORD_HINT}"
-                ) from None
+            line = decode_line(raw, f"{path}:{number}")
             if number == 1:
                 line = line.removeprefix("\ufeff")
             if line.strip():

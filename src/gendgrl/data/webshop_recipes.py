@@ -62,7 +62,14 @@ def _il_policy(recipe: dict):
         )
     from gendgrl.algos.webshop import WebShopBC
 
-    policy = WebShopBC.load_from_checkpoint(checkpoint, map_location="cpu")
+    try:
+        policy = WebShopBC.load_from_checkpoint(checkpoint, map_location="cpu")
+    except Exception as exc:  # not a checkpoint, or one of another algorithm: name the file, no traceback
+        raise RecipeError(
+            f"dataset.generate.checkpoint={checkpoint!r} is not a WebShop BC checkpoint "
+            f"({type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''}); pass the "
+            "<run>/checkpoints/*.ckpt of `python train.py env=webshop dataset=webshop_expert algo=bc`"
+        ) from None
     policy.action_selection = recipe.get("action_selection", "sample")
     policy.seed_actions(int(recipe.get("seed", 0)))
     return policy

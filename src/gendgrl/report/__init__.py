@@ -24,7 +24,14 @@ from typing import Any
 from gendgrl.report import aggregate as agg
 from gendgrl.report import plots, tables, webshop
 from gendgrl.report.paper import compare
-from gendgrl.report.runs import ONLINE, IncompleteSweepError, check_completeness, find_runs, require_complete
+from gendgrl.report.runs import (
+    ONLINE,
+    IncompleteSweepError,
+    ReportInputError,
+    check_completeness,
+    find_runs,
+    require_complete,
+)
 from gendgrl.report.select import select
 from gendgrl.utils import atomic_write_bytes, atomic_write_json
 
@@ -184,6 +191,9 @@ def main(argv: list[str] | None = None) -> None:
         )
     except IncompleteSweepError as e:
         print(f"gendgrl-report: {e}\n(the list is in {out / 'completeness.json'})", file=sys.stderr)
+        raise SystemExit(2) from None
+    except (FileNotFoundError, ReportInputError) as e:  # no run folders, a damaged results.json
+        print(f"gendgrl-report: {e}", file=sys.stderr)
         raise SystemExit(2) from None
     print((out / "report.md").read_text())
     print(

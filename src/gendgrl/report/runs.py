@@ -93,9 +93,19 @@ def _select(cfg: Any, key: str, default: Any = None) -> Any:
     return default if value is None else value
 
 
+class ReportInputError(ValueError):
+    """A folder or file the report cannot read; the message names it and what to do."""
+
+
 def _read_run(folder: Path) -> Run:
     results_path = folder / "results.json"
-    results = json.loads(results_path.read_text()) if results_path.exists() else None
+    try:
+        results = json.loads(results_path.read_text()) if results_path.exists() else None
+    except (ValueError, UnicodeDecodeError) as exc:  # results are written atomically: edited or damaged
+        raise ReportInputError(
+            f"{results_path} is not valid JSON ({exc}); delete it (the run then counts as unfinished) "
+            "or rerun that run with overwrite=true"
+        ) from None
     cfg = _read_config(folder)
     overrides_path = folder / ".hydra" / "overrides.yaml"
     overrides = list(OmegaConf.load(overrides_path)) if overrides_path.exists() else []

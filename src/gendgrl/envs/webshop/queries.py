@@ -57,12 +57,17 @@ def load_query_map(path: str | Path) -> dict[str, list[str]]:
         raise FileNotFoundError(
             f"query table {path} not found; give env.query.table a goal_query_map.json path"
         )
-    table = json.loads(path.read_text())
+    shape = "a JSON object instruction -> list of query strings (goal_query_map.json)"
+    try:
+        table = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc}); expected {shape}") from None
     if not isinstance(table, dict) or not all(isinstance(v, list) for v in table.values()):
-        raise ValueError(
-            f"{path}: expected a JSON object instruction -> list of queries (goal_query_map.json)"
-        )
-    return {process_goal(k): [str(q) for q in v if str(q).strip()] for k, v in table.items()}
+        raise ValueError(f"{path}: expected {shape}")
+    bad = next((k for k, v in table.items() if not all(isinstance(q, str) for q in v)), None)
+    if bad is not None:  # str(None) would become the query "None"
+        raise ValueError(f"{path}: the queries of {bad[:80]!r} are not all strings; expected {shape}")
+    return {process_goal(k): [q for q in v if q.strip()] for k, v in table.items()}
 
 
 class Seq2SeqQueries:
