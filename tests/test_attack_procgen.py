@@ -171,3 +171,12 @@ def test_a_run_without_a_logger_trains_with_the_default_callbacks(tmp_path):
     # LearningRateMonitor (a default callback) refuses to run without a logger: it is left out then
     results = train(tiny_config(tmp_path, "logger=none", "trainer.max_epochs=1"))
     assert results["epochs_trained"] >= 1 and (tmp_path / "run" / "results.json").is_file()
+
+
+def test_a_checkpoint_of_another_algorithm_is_refused_before_training(tmp_path):
+    train(tiny_config(tmp_path, "algo=bc", "trainer.max_epochs=1", run="bc"))
+    bc_last = tmp_path / "bc" / "checkpoints" / "last.ckpt"
+    cfg = tiny_config(tmp_path, "algo=cql", "algo.module.encoder=small", f"ckpt_path={bc_last}", run="cql")
+    with pytest.raises(ConfigError, match="holds another model's weights .* than CQL"):
+        train(cfg)
+    assert not (tmp_path / "cql" / "results.json").exists()

@@ -124,6 +124,28 @@ def check_checkpoint(path: str | Path) -> str:
     return str(path)
 
 
+def check_checkpoint_fits(path: str | Path, module: Any) -> None:
+    """The checkpoint's weights must be this model's (same algorithm and architecture): checked before
+    training, not left to a RuntimeError of missing/unexpected keys inside Lightning's restore."""
+    import torch
+
+    weights = torch.load(path, map_location="cpu", weights_only=False, mmap=True)["state_dict"]
+    expected = module.state_dict()
+    missing = sorted(set(expected) - set(weights))
+    unexpected = sorted(set(weights) - set(expected))
+    shapes = [k for k in set(expected) & set(weights) if tuple(expected[k].shape) != tuple(weights[k].shape)]
+    if missing or unexpected or shapes:
+        found = (("missing", missing), ("unexpected", unexpected), ("other shape", sorted(shapes)))
+        detail = "; ".join(
+            f"{what}: {', '.join(keys[:3])}{' ...' if len(keys) > 3 else ''}" for what, keys in found if keys
+        )
+        raise ConfigError(
+            f"ckpt_path {path} holds another model's weights ({detail}): it was written by another "
+            f"algorithm or architecture than {type(module).__name__}; pass a checkpoint of this algorithm, "
+            "or no ckpt_path"
+        )
+
+
 _claimed: dict[str, int] = {}  # run folder -> the descriptor holding its lock, for this process's life
 
 

@@ -207,6 +207,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         resolved = {"resolved": _hardware_record(precision, threads)}  # what `auto` / null became
         lg.log_hyperparams(_flat({**OmegaConf.to_container(cfg, resolve=True), **resolved}))
 
+    if ckpt_path is not None:
+        runs.check_checkpoint_fits(ckpt_path, module)
     preemption.fit(trainer, module, datamodule=datamodule, ckpt_path=ckpt_path)  # Preempted on a signal
 
     checkpoint = trainer.checkpoint_callback  # the first ModelCheckpoint: best by val/return

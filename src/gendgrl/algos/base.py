@@ -115,10 +115,16 @@ class OfflineAlgorithm(L.LightningModule):
         self.log_losses(losses)
         return losses["loss"]
 
+    #: batch size given to `self.log`; None = Lightning infers it (it cannot from a batch of ragged text)
+    log_batch_size: ClassVar[int | None] = None
+
     def log_losses(self, losses: dict[str, torch.Tensor]) -> None:
         terms = {f"train/{k}": v.detach() for k, v in losses.items() if k != "loss"}
-        self.log_dict(terms, on_step=True, on_epoch=False)
-        self.log("train/loss", losses["loss"].detach(), prog_bar=True, on_step=True, on_epoch=True)
+        size = self.log_batch_size
+        self.log_dict(terms, on_step=True, on_epoch=False, batch_size=size)
+        self.log(
+            "train/loss", losses["loss"].detach(), prog_bar=True, on_step=True, on_epoch=True, batch_size=size
+        )
 
     def configure_optimizers(self):
         return torch.optim.Adam(self.parameters(), lr=self.lr)

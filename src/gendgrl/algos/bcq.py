@@ -72,15 +72,19 @@ class BCQNetwork(nn.Module):
         return self.q_head(features), self.imitation_head(features)
 
 
+def check_threshold(threshold: float) -> float:
+    if not 0.0 <= threshold < 1.0:
+        raise ValueError(
+            f"threshold must be in [0, 1), so the likeliest action stays allowed (got {threshold})"
+        )
+    return threshold
+
+
 class BCQ(QLearningAlgorithm):
     def __init__(self, threshold: float = 0.5, **kwargs: Any):
         super().__init__(**kwargs)
         self.save_hyperparameters()
-        if not 0.0 <= threshold < 1.0:
-            raise ValueError(
-                f"threshold must be in [0, 1), so the likeliest action stays allowed (got {threshold})"
-            )
-        self.threshold = threshold
+        self.threshold = check_threshold(threshold)
         self.network = BCQNetwork(self.num_actions, self.hidden, self.encoder_kind, self.residual_block)
         self.add_target("network")
 

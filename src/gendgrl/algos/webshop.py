@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 
 from gendgrl.algos.base import OfflineAlgorithm, select_actions
-from gendgrl.algos.bcq import BCQ
+from gendgrl.algos.bcq import BCQ, check_threshold
 from gendgrl.algos.cql import conservative_penalty
 from gendgrl.algos.qlearning import QLearningAlgorithm, gather
 from gendgrl.models.text import TextChoiceScorer, choice_inputs, load_tokenizer
@@ -41,6 +41,7 @@ class TextChoiceMixin:
 
     supported_envs: ClassVar[tuple[str, ...]] = ("webshop",)
     batch_kind: ClassVar[str] = "webshop"
+    log_batch_size: ClassVar[int | None] = 1  # Lightning cannot infer it from a dict of ragged token tensors
 
     def init_text(self, encoder: str, action_selection: str, lr_schedule: str, weight_decay: float) -> None:
         if action_selection not in TEXT_ACTION_SELECTION:
@@ -80,19 +81,6 @@ class TextChoiceMixin:
         total = max(1, int(self.trainer.estimated_stepping_batches))
         schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda step: max(0.0, 1.0 - step / total))
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
-
-    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        losses = self.compute_loss(batch)
-        self.log_losses(losses)
-        return losses["loss"]
-
-    def log_losses(self, losses: dict[str, torch.Tensor]) -> None:
-        # batch_size given: Lightning cannot infer it from a text batch (a dict of ragged token tensors)
-        terms = {f"train/{k}": v.detach() for k, v in losses.items() if k != "loss"}
-        self.log_dict(terms, on_step=True, on_epoch=False, batch_size=1)
-        self.log(
-            "train/loss", losses["loss"].detach(), prog_bar=True, on_step=True, on_epoch=True, batch_size=1
-        )
 
 
 def _labels(batch: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -186,11 +174,7 @@ class WebShopBCQ(TextQLearning):
     def __init__(self, threshold: float = 0.5, **kwargs: Any):
         super().__init__(**kwargs)
         self.save_hyperparameters()
-        if not 0.0 <= threshold < 1.0:
-            raise ValueError(
-                f"threshold must be in [0, 1), so the likeliest action stays allowed (got {threshold})"
-            )
-        self.threshold = threshold
+        self.threshold = check_threshold(threshold)
         self.network = self.scorer(("q", "imitation"))
         self.add_target("network")
 
