@@ -180,3 +180,24 @@ def test_a_checkpoint_of_another_algorithm_is_refused_before_training(tmp_path):
     with pytest.raises(ConfigError, match="holds another model's weights .* than CQL"):
         train(cfg)
     assert not (tmp_path / "cql" / "results.json").exists()
+
+
+def test_a_signal_in_the_final_evaluation_stops_with_a_message_and_resume_redoes_it(tmp_path, monkeypatch):
+    import gendgrl.train as train_module
+    from gendgrl.callbacks.preemption import Preempted
+
+    evaluate = train_module.evaluate_splits
+
+    def evaluate_then_sigterm(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # a scheduler's notice, arriving mid-evaluation
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "evaluate_splits", evaluate_then_sigterm)
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Preempted, match="SIGTERM during the final evaluation: .* ckpt_path=last") as stopped:
+        train(tiny_config(tmp_path, "trainer.max_epochs=1"))
+    assert stopped.value.exit_code == 143 and signal.getsignal(signal.SIGTERM) == before
+    assert not (tmp_path / "run" / "results.json").exists()
+    monkeypatch.setattr(train_module, "evaluate_splits", evaluate)
+    results = train(tiny_config(tmp_path, "trainer.max_epochs=1", "ckpt_path=last"))
+    assert (tmp_path / "run" / "results.json").is_file() and results["epochs_trained"] >= 1

@@ -219,7 +219,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         chosen = str(last)
     state = torch.load(chosen, map_location=module.device, weights_only=False)
     module.load_state_dict(state["state_dict"])
-    splits = evaluate_splits(module, cfg, list(cfg.final_eval.splits), cfg.final_eval.episodes)
+    signals = list(cfg.get("preemption", {}).get("signals", preemption.DEFAULT_SIGNALS) or [])
+    with preemption.final_evaluation_signals(signals, out / "checkpoints", runs.resume_command(cfg)):
+        splits = evaluate_splits(module, cfg, list(cfg.final_eval.splits), cfg.final_eval.episodes)
 
     results = {
         "schema_version": 1,

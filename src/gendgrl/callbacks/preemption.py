@@ -17,18 +17,21 @@ each signal in `signals` (config key ``preemption.signals``, default ``[SIGTERM,
 
 ``ckpt_path=last`` then continues from the exact batch: a run killed at any step and resumed ends with the
 same weights as an uninterrupted one. The handlers are installed when training starts and the previous ones
-restored when `fit` ends, so conversion and the final evaluation keep the default behaviour (a signal there
-ends the process; ``ckpt_path=last`` resumes from the last checkpoint). A signal during the end-of-epoch
-online evaluation is acted on when the evaluation is over (its length is set by its `episodes`).
+restored when `fit` ends, so conversion keeps the default behaviour (a signal ends the process); during the
+final evaluation :func:`final_evaluation_signals` stops the run with a message and the same exit code. A
+signal during the end-of-epoch online evaluation is acted on when the evaluation is over (its length is set
+by its `episodes`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import random
 import signal
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -150,6 +153,38 @@ class Preemption(L.Callback):
         if callable(previous):  # a launcher's handler (requeue), called now that the checkpoint exists
             previous(signum, None)
         self.preempted = Preempted(signum, path, message)
+
+
+@contextlib.contextmanager
+def final_evaluation_signals(signals: list[str], checkpoints: Path, resume_hint: str) -> Iterator[None]:
+    """During the final evaluation (after `fit`) a signal in `signals` stops the run with a message and
+    :class:`Preempted` (exit 128 + signum), instead of ending the process without a word. Nothing needs
+    saving: training is over and its checkpoints exist; results.json is written only after the evaluation,
+    so ``ckpt_path=last`` re-runs just the evaluation. A launcher's earlier handler (requeue) runs first."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.getsignal(signum) for signum in parse_signals(signals)}
+
+    def stop(signum: int, frame: FrameType | None) -> None:
+        message = (
+            f"received {signal.Signals(signum).name} during the final evaluation: training is complete and "
+            f"its checkpoints are in {checkpoints}; no results.json was written. Run the final evaluation "
+            f"again with: {resume_hint}"
+        )
+        log.warning(message)
+        handler = previous.get(signum)
+        if callable(handler):
+            handler(signum, frame)
+        raise Preempted(signum, checkpoints / "last.ckpt", message)
+
+    for signum in previous:
+        signal.signal(signum, stop)
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
 def fit(trainer: L.Trainer, module: L.LightningModule, **kwargs: Any) -> None:
