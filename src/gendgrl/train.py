@@ -188,6 +188,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if hasattr(module, "configure_from_data"):
         datamodule.setup()
         module.configure_from_data(datamodule)
+    if ckpt_path is not None:  # before the trainer and loggers write anything
+        runs.check_checkpoint_fits(ckpt_path, module)
     loggers = [instantiate(lg, _convert_="all") for lg in cfg.logger.values() if lg is not None]
     callbacks = [
         instantiate(c, _convert_="all")
@@ -207,8 +209,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         resolved = {"resolved": _hardware_record(precision, threads)}  # what `auto` / null became
         lg.log_hyperparams(_flat({**OmegaConf.to_container(cfg, resolve=True), **resolved}))
 
-    if ckpt_path is not None:
-        runs.check_checkpoint_fits(ckpt_path, module)
     preemption.fit(trainer, module, datamodule=datamodule, ckpt_path=ckpt_path)  # Preempted on a signal
 
     checkpoint = trainer.checkpoint_callback  # the first ModelCheckpoint: best by val/return
