@@ -18,7 +18,6 @@ import os
 import sys
 import tempfile
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -51,24 +50,11 @@ class _IndexOrderTies(BM25Search):
 class _ExactLengths(BM25Search):
     """Ablation: BM25 with exact document lengths (no one-byte SmallFloat norms), as bm25s does."""
 
-    def scores(self, query):
-        lengths = self._lengths_exact.astype(np.float32)
+    def length_factor(self, docs):
+        lengths = self._lengths_exact[docs].astype(np.float32)
         avgdl = np.float32(self._sum_total_term_freq / self.doc_count)
         one = np.float32(1)
-        inverse = one / (self.k1 * ((one - self.b) + self.b * lengths / avgdl))
-        total = np.zeros(self._num_docs)
-        matched = np.zeros(self._num_docs, dtype=bool)
-        for term, count in Counter(self.analyzer(query)).items():
-            term_id = self.vocab.get(term)
-            if term_id is None:
-                continue
-            lo, hi = self.indptr[term_id], self.indptr[term_id + 1]
-            docs = self.doc_ids[lo:hi]
-            weight = np.float32(count) * self.idf(hi - lo)
-            total[docs] += weight - weight / (one + self.freqs[lo:hi].astype(np.float32) * inverse[docs])
-            matched[docs] = True
-        hits = np.flatnonzero(matched)
-        return hits, total[hits].astype(np.float32)
+        return one / (self.k1 * ((one - self.b) + self.b * lengths / avgdl))
 
 
 def _agreement(engine, reference: dict[str, list[str]]) -> dict:

@@ -1,4 +1,5 @@
-"""Shared fixtures: one generated 200-product catalogue and its shop, built once per test session."""
+"""Shared fixtures, built once per test session: one generated 200-product catalogue, its shop, and
+scripted-expert episodes on it."""
 
 import pytest
 
@@ -16,3 +17,14 @@ def shop(catalogue_dir, tmp_path_factory):
     return Shop(
         load_catalogue(catalogue_dir), cache_dir=tmp_path_factory.mktemp("search"), tagger="heuristic"
     )
+
+
+@pytest.fixture(scope="session")
+def expert_episodes(shop):
+    """30 episodes of the scripted expert with human-like noise on the first training goals (seed 0)."""
+    from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert, recording_env
+
+    env = recording_env(shop)
+    expert = ScriptedExpert(ExpertNoise.human(), seed=0)
+    goals = list(shop.goals.splits()["train"].indices())[:30]
+    return [expert.run(env, g).episode for g in goals]

@@ -25,7 +25,6 @@ from gendgrl.data.webshop_episodes import (
     read_episodes,
     write_episodes,
 )
-from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert, recording_env
 from gendgrl.webapp import create_app
 from gendgrl.webapp import shopping as shopping_module
 from gendgrl.webapp.cli import main as webshop_cli
@@ -33,10 +32,8 @@ from gendgrl.webapp.replay import ReplayError, find_goal
 
 
 @pytest.fixture(scope="module")
-def episodes(shop):
-    env = recording_env(shop)
-    expert = ScriptedExpert(ExpertNoise.human(), seed=0)
-    return [expert.run(env, g).episode for g in shop.goals.splits()["train"].indices()][:6]
+def episodes(expert_episodes):
+    return expert_episodes[:6]
 
 
 @pytest.fixture

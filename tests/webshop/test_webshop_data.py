@@ -18,13 +18,6 @@ from gendgrl.envs.webshop.queries import generated_query_map, make_query_fn, rul
 from gendgrl.envs.webshop.rollout import RandomClickPolicy, evaluate, summarize
 
 
-@pytest.fixture(scope="module")
-def expert_episodes(shop):
-    env = recording_env(shop)
-    expert = ScriptedExpert(ExpertNoise.human(), seed=0)
-    return [expert.run(env, g).episode for g in shop.goals.splits()["train"].indices()][:30]
-
-
 def test_expert_succeeds_without_noise_and_noise_lowers_reward(shop):
     env = recording_env(shop)
     goals = list(range(len(shop.goals)))

@@ -62,24 +62,27 @@ def per_game_rows(runs: list[Run]) -> list[dict[str, Any]]:
     rows = []
     for (block, setting, game), group in sorted(cells.items(), key=lambda kv: _sort_key(kv[0])):
         group = sorted(group, key=lambda r: r.seed)
+        cell = {
+            "experiment": block[0],
+            "dataset": block[1],
+            "algo": setting[0],
+            "variant": setting[1],
+            "x": setting[2],
+            "setting": setting_label(setting),
+            "game": game,
+        }
+        seeds = [r.seed for r in group]
         for split in SPLITS:
             values = [r.split(split) for r in group]
             if any(v is None for v in values):
                 continue
-            means = [v["mean"] for v in values]
+            mean, std = _mean_std([v["mean"] for v in values])
             normalized = [v["normalized_mean"] for v in values]
-            mean, std = _mean_std(means)
             rows.append(
                 {
-                    "experiment": block[0],
-                    "dataset": block[1],
-                    "algo": setting[0],
-                    "variant": setting[1],
-                    "x": setting[2],
-                    "setting": setting_label(setting),
-                    "game": game,
+                    **cell,
                     "split": split,
-                    "seeds": [r.seed for r in group],
+                    "seeds": seeds,
                     "return_mean": mean,
                     "return_std": std,
                     "normalized_mean": float(np.mean(normalized)),
@@ -90,27 +93,17 @@ def per_game_rows(runs: list[Run]) -> list[dict[str, Any]]:
         gaps = [r.split("train")["mean"] - r.split("test")["mean"] for r in group if _has(r, "train", "test")]
         if len(gaps) == len(group):
             mean, std = _mean_std(gaps)
+            normalized_gaps = [
+                r.split("train")["normalized_mean"] - r.split("test")["normalized_mean"] for r in group
+            ]
             rows.append(
                 {
-                    "experiment": block[0],
-                    "dataset": block[1],
-                    "algo": setting[0],
-                    "variant": setting[1],
-                    "x": setting[2],
-                    "setting": setting_label(setting),
-                    "game": game,
+                    **cell,
                     "split": "gap",
-                    "seeds": [r.seed for r in group],
+                    "seeds": seeds,
                     "return_mean": mean,
                     "return_std": std,
-                    "normalized_mean": float(
-                        np.mean(
-                            [
-                                r.split("train")["normalized_mean"] - r.split("test")["normalized_mean"]
-                                for r in group
-                            ]
-                        )
-                    ),
+                    "normalized_mean": float(np.mean(normalized_gaps)),
                     "normalized_std": float("nan"),
                     "dataset_return": None,
                 }

@@ -150,6 +150,10 @@ class BM25Search:
         """BM25Similarity.idf: computed in double, rounded to float."""
         return np.float32(math.log(1 + (self.doc_count - doc_freq + 0.5) / (doc_freq + 0.5)))
 
+    def length_factor(self, docs: np.ndarray) -> np.ndarray:
+        """1 / (k1 (1 - b + b dl / avgdl)) per document, dl decoded from its one-byte SmallFloat norm."""
+        return self.norm_inverse[self.norms[docs]]
+
     def scores(self, query: str) -> tuple[np.ndarray, np.ndarray]:
         """(matching document indices, their float32 scores), as Lucene's BooleanQuery of TermQueries."""
         total = np.zeros(self._num_docs, dtype=np.float64)
@@ -162,7 +166,7 @@ class BM25Search:
             docs = self.doc_ids[lo:hi]
             weight = np.float32(count) * self.idf(hi - lo)  # BoostQuery(TermQuery, count)
             tf = self.freqs[lo:hi].astype(np.float32)
-            term_scores = weight - weight / (np.float32(1) + tf * self.norm_inverse[self.norms[docs]])
+            term_scores = weight - weight / (np.float32(1) + tf * self.length_factor(docs))
             total[docs] += term_scores
             matched[docs] = True
         hits = np.flatnonzero(matched)
