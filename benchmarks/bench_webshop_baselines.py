@@ -7,7 +7,7 @@ The shop is the default one (`conf/env/webshop.yaml`: 5,000 generated products, 
 spaCy tagger, BM25 search), built from scratch in a temporary folder and timed (the tagger is loaded
 before the clock starts: it is shared by every shop of a process). Every baseline plays the
 baselines' environment (`WebShopEnv.baseline`: x10 reward, 100 steps, the >20-action reduction) once per goal
-of the test and validation splits:
+of the test, validation and train_eval splits (train_eval: the training goals the paper reports):
 
     random   the query of env.query (rule), then a uniformly random valid action on every page
              (`RandomClickPolicy`), one run per seed in RANDOM_SEEDS
@@ -204,7 +204,7 @@ def main(quick: bool = False) -> dict:
         result = {"products": products, "catalogue_seed": 0, "goals": len(shop.goals),
                   "shop": shop.describe(), "build": timing, "random_seeds": list(seeds),
                   "real_webshop": REAL_WEBSHOP, "splits": {}}  # fmt: skip
-        for name in ("test", "validation"):
+        for name in ("test", "validation", "train_eval"):
             goals = list(splits[name].indices())[: 40 if quick else None]
             start = time.perf_counter()
             rows = evaluate_baselines(shop, goals, seeds)

@@ -40,8 +40,8 @@ def ppo_run(tmp_path_factory) -> Path:
     which update_20 (a uniform policy) scores closest to 50% of the final's."""
     run = tmp_path_factory.mktemp("ppo_run")
     (run / "checkpoints").mkdir()
-    final = ppo.load_checkpoint(shipped_checkpoint(), game=GAME)
-    shutil.copy(shipped_checkpoint(), run / "final.pt")
+    final = ppo.load_checkpoint(shipped_checkpoint("starpilot"), game=GAME)
+    shutil.copy(shipped_checkpoint("starpilot"), run / "final.pt")
     half = 0.5 * final["score"]
     _policy_checkpoint(run / "checkpoints" / "update_00010.pt", GAME, 9, score=0.1, update=10)
     _policy_checkpoint(run / "checkpoints" / "update_00020.pt", GAME, None, score=half + 0.2, update=20)

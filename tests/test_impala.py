@@ -142,7 +142,7 @@ def test_lightning_checkpoints_record_the_block_and_old_ones_load_as_textbook(ca
 def test_shipped_ppo_checkpoint_keeps_its_textbook_function(frames, caplog):
     """The shipped policy was trained with the textbook block: it must load as such (the quickstart's PPO
     score stays what it was), with a log line; new checkpoints record their block."""
-    path = shipped_checkpoint()
+    path = shipped_checkpoint("starpilot")
     with caplog.at_level(logging.DEBUG, logger="gendgrl.online.ppo"):  # INFO the first time per path
         policy = ppo.load_policy(path, precision="fp32")
     assert policy.meta["arch"]["residual_block"] == "textbook" and "no residual-block record" in caplog.text

@@ -23,7 +23,7 @@ CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 
 
 def test_shipped_checkpoint_beats_a_random_policy_on_the_same_levels():
-    policy = ppo.load_policy(shipped_checkpoint(), precision="fp32", seed=0)
+    policy = ppo.load_policy(shipped_checkpoint("starpilot"), precision="fp32", seed=0)
     game = policy.meta["game"]
     assert policy.meta["arch"]["name"] == ppo.ARCH_NAME and policy.meta["score"] is not None
     levels = procgen.LevelSplit("train", 0, 200)

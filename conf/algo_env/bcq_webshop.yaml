@@ -9,6 +9,7 @@ algo:
   webshop_module:
     _target_: gendgrl.algos.webshop.WebShopBCQ
     encoder: minilm
+    encoder_layers: null       # keep only the first N transformer layers (null = all; webshop_mini: 2)
     lr: 5.0e-5
     gamma: 0.99
     threshold: 0.5             # bcq_alpha

@@ -9,6 +9,7 @@ algo:
   webshop_module:
     _target_: gendgrl.algos.webshop.WebShopCQL
     encoder: minilm
+    encoder_layers: null       # keep only the first N transformer layers (null = all; webshop_mini: 2)
     lr: 5.0e-5
     gamma: 0.99
     alpha: 7.0                 # cql_alpha

@@ -1,22 +1,24 @@
-"""The whole pipeline in minutes on a laptop: behaviour policy -> dataset -> BC offline -> train/test returns.
+"""The generalization gap in minutes on a laptop: BC trained offline on few and on many training levels.
 
     make quickstart                        # = python -m gendgrl.quickstart
-    python -m gendgrl.quickstart --transitions 50000 --epochs 10 --out quickstart
-    python -m gendgrl.quickstart --checkpoint outputs/ppo/starpilot/levels0-200/seed0/final.pt
+    python -m gendgrl.quickstart --levels 10 200 --transitions 20000 --epochs 5 --out quickstart
+    python -m gendgrl.quickstart --checkpoint outputs/ppo/coinrun/levels0-200/seed0/final.pt
     python -m gendgrl.quickstart --precision 32-true   # what a CPU without AMX / AVX512-BF16 gets from auto
 
-Sized for 10 minutes on 2 CPU cores in fp32 (a CPU with AVX2 only, where `precision: auto` resolves to
+Sized for 10 minutes on 2 quiet CPU cores in fp32 (a CPU with AVX2 only, where `precision: auto` resolves to
 32-true), evaluation included; bf16 on a CPU with AMX is faster still.
 
-1. The behaviour policy: a small PPO checkpoint shipped in `gendgrl/assets/` (trained with this package's own
-   command; see assets/README.md), or `--checkpoint` (a `python -m gendgrl.online.ppo` run's final.pt).
-2. Its dataset: `--transitions` sampled-action transitions on the 200 training levels (`python collect.py
-   recipe=expert`), in the paper's episode format, converted to a store. The data's mean return is printed
-   next to a random policy's on the same levels.
-3. BC trained offline on it through `gendgrl.train.train` (validation on levels [200, 250), best checkpoint,
-   sampled actions).
-4. A table of train return, test return and the generalization gap (BC, the PPO policy itself, a random
-   policy), and a plot (`<out>/quickstart.png`); `<out>/quickstart.json` holds the numbers.
+1. The behaviour policy: a small PPO checkpoint for coinrun shipped in `gendgrl/assets/` (trained on levels
+   [0, 200) with this package's own command; see assets/README.md), or `--checkpoint` (a
+   `python -m gendgrl.online.ppo` run's final.pt).
+2. For each level count N of `--levels` (default 10 and 200): `--transitions` sampled-action transitions of
+   the policy on training levels [0, N) (`python collect.py recipe=expert recipe.levels.stop=N`): the same
+   amount of data, from few or from many levels.
+3. BC trained offline on each through `gendgrl.train.train` (validation on levels [200, 250), best
+   checkpoint, sampled actions), evaluated on its own training levels and on test levels [250, 2^31).
+4. A table of train return, test return and the generalization gap with 95% bootstrap intervals over
+   episodes, beside the PPO policy and a random policy, and a plot (`<out>/quickstart.png`);
+   `<out>/quickstart.json` holds the numbers and every episode's return.
 """
 
 from __future__ import annotations
@@ -33,16 +35,20 @@ from gendgrl.utils import recorded_path
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+QUICKSTART_GAME = "coinrun"  # its levels are learnt by heart from few of them (Cobbe et al. 2019)
+TEST_LEVELS = procgen.LevelSplit("test", 250, None)
 
 
-def shipped_checkpoint() -> Path:
-    found = sorted(ASSETS.glob("ppo_*.pt"))
-    if not found:
+def shipped_checkpoint(game: str = QUICKSTART_GAME) -> Path:
+    """The behaviour policy shipped for `game` (assets/ppo_<game>.pt)."""
+    path = ASSETS / f"ppo_{game}.pt"
+    if not path.is_file():
+        shipped = ", ".join(sorted(p.stem.removeprefix("ppo_") for p in ASSETS.glob("ppo_*.pt"))) or "none"
         raise FileNotFoundError(
-            f"no behaviour-policy checkpoint in {ASSETS}; pass --checkpoint (train one with "
-            "`python -m gendgrl.online.ppo env.game=starpilot`)"
+            f"no behaviour policy shipped for {game!r} (shipped: {shipped}); pass --checkpoint (train one "
+            f"with `python -m gendgrl.online.ppo env.game={game}`)"
         )
-    return found[0]
+    return path
 
 
 def _compose(config_name: str, overrides: list[str]):
@@ -52,14 +58,50 @@ def _compose(config_name: str, overrides: list[str]):
         return compose(config_name=config_name, overrides=overrides)
 
 
-def _random_baseline(game: str, split: procgen.LevelSplit, episodes: int, seed: int) -> procgen.EvalResult:
-    return procgen.evaluate(
-        procgen.RandomPolicy(seed), game, split, episodes=episodes, num_envs=16, seed=seed
+def mean_interval(returns: Any, seed: int = 0, resamples: int = 2000) -> tuple[float, float, float]:
+    """Mean and its 95% percentile-bootstrap interval over episodes."""
+    from scipy.stats import bootstrap
+
+    x = np.asarray(returns, dtype=float)
+    if np.ptp(x) == 0:  # every episode the same: the interval is the point
+        return float(x.mean()), float(x.mean()), float(x.mean())
+    ci = bootstrap((x,), np.mean, n_resamples=resamples, method="percentile", random_state=seed)
+    return float(x.mean()), float(ci.confidence_interval.low), float(ci.confidence_interval.high)
+
+
+def gap_interval(train: Any, test: Any, seed: int = 0, resamples: int = 2000) -> tuple[float, float, float]:
+    """Train minus test mean return, with a 95% bootstrap interval (the two episode sets resampled apart)."""
+    from scipy.stats import bootstrap
+
+    a, b = np.asarray(train, dtype=float), np.asarray(test, dtype=float)
+    gap = float(a.mean() - b.mean())
+    if np.ptp(a) == 0 and np.ptp(b) == 0:
+        return gap, gap, gap
+    ci = bootstrap(
+        (a, b),
+        lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
+        n_resamples=resamples,
+        method="percentile",
+        paired=False,
+        random_state=seed,
     )
+    return gap, float(ci.confidence_interval.low), float(ci.confidence_interval.high)
 
 
 # the PPO side (collection, the behaviour policy's evaluation) names precisions its own way
 _PPO_PRECISION = {"auto": "auto", "32-true": "fp32", "bf16-mixed": "bf16"}
+
+
+def _row(name: str, levels: int, train: Any, test: Any, seed: int) -> dict[str, Any]:
+    return {
+        "policy": name,
+        "train_levels": levels,
+        "train": mean_interval(train, seed),
+        "test": mean_interval(test, seed + 1),
+        "gap": gap_interval(train, test, seed + 2),
+        "train_returns": [float(r) for r in train],
+        "test_returns": [float(r) for r in test],
+    }
 
 
 def run(
@@ -72,7 +114,7 @@ def run(
     seed: int = 0,
     threads: int | None = None,
     precision: str = "auto",
-    train_levels: int = 200,
+    levels: tuple[int, ...] = (10, 200),
 ) -> dict[str, Any]:
     from gendgrl import hardware
     from gendgrl.collect import collect
@@ -82,106 +124,116 @@ def run(
     started, cpu_started = time.time(), time.process_time()
     if precision not in _PPO_PRECISION:
         raise ValueError(f"unknown precision {precision!r}; choose one of {', '.join(_PPO_PRECISION)}")
+    levels = tuple(int(n) for n in levels)
+    if not levels or any(not 1 <= n <= 200 for n in levels) or len(set(levels)) != len(levels):
+        raise ValueError(
+            f"--levels {' '.join(map(str, levels))}: give distinct level counts in [1, 200] (training levels "
+            "are [0, N); validation starts at 200)"
+        )
+    checkpoint = Path(checkpoint) if checkpoint else shipped_checkpoint()
+    meta = load_checkpoint(checkpoint)  # a bad checkpoint fails here, before any work
+    game = meta["game"]
     bc_validated = bool(_compose("train", ["algo=bc"]).algo.bf16_validated)
     resolved = hardware.resolve_precision(precision, "cpu", bf16_validated=bc_validated)
     thread_choice = hardware.resolve_threads(threads)
     hardware.apply_threads(thread_choice)
+    steps = 2 + 2 * len(levels)
     print(
-        f"[0/4] {hardware.cpu_info().summary()}: precision {resolved.resolved} ({resolved.reason}); "
+        f"[0/{steps}] {hardware.cpu_info().summary()}: precision {resolved.resolved} ({resolved.reason}); "
         f"torch threads {thread_choice.resolved} ({thread_choice.reason})"
     )
-    stage_seconds: dict[str, float] = {}
-    checkpoint = Path(checkpoint) if checkpoint else shipped_checkpoint()
-    meta = load_checkpoint(checkpoint)
-    game = meta["game"]
     out = Path(out).resolve()
-    data_dir = out / "data"
     print(
-        f"[1/4] behaviour policy: {checkpoint} (PPO on {game}, {meta.get('env_steps')} env steps, "
-        f"training-level score {meta.get('score', float('nan')):.2f})"
+        f"[1/{steps}] behaviour policy: {recorded_path(checkpoint)} (PPO on {game}, {meta.get('env_steps')} "
+        f"env steps, training-level score {meta.get('score', float('nan')):.2f})"
     )
-
-    print(f"[2/4] collecting {transitions} transitions on training levels [0, {train_levels})")
-    collection = collect(
-        _compose(
-            "collect",
-            [
-                "recipe=expert",
-                f"recipe.levels.stop={train_levels}",
-                f"recipe.num_transitions={transitions}",
-                f"env.game={game}",
-                f"checkpoint={checkpoint}",
-                f"paths.data_dir={data_dir}",
-                f"paths.output_dir={out / 'collect'}",
-                f"seed={seed}",
-                "overwrite=true",
-                "num_envs=32",
-                f"precision={_PPO_PRECISION[precision]}",
-            ],
+    stage_seconds: dict[str, float] = {}
+    runs: dict[int, dict[str, Any]] = {}
+    rows: list[dict[str, Any]] = []
+    step = 1
+    for n in levels:
+        step += 1
+        mark = time.time()
+        print(f"[{step}/{steps}] collecting {transitions} transitions on training levels [0, {n})")
+        data_dir = out / f"levels{n}" / "data"
+        collection = collect(
+            _compose(
+                "collect",
+                [
+                    "recipe=expert",
+                    f"recipe.levels.stop={n}",
+                    f"recipe.num_transitions={transitions}",
+                    f"env.game={game}",
+                    f"checkpoint={checkpoint}",
+                    f"paths.data_dir={data_dir}",
+                    f"paths.output_dir={out / f'levels{n}' / 'collect'}",
+                    f"seed={seed}",
+                    "overwrite=true",
+                    "num_envs=32",
+                    f"precision={_PPO_PRECISION[precision]}",
+                ],
+            )
         )
-    )
-    stage_seconds["collect"] = time.time() - started
-    train_split = procgen.LevelSplit("train", 0, train_levels)
-    random_train = _random_baseline(game, train_split, eval_episodes, seed)
+        stage_seconds[f"collect_levels{n}"] = time.time() - mark
+        step += 1
+        mark = time.time()
+        print(f"[{step}/{steps}] training BC on {collection['transitions']} transitions from {n} levels")
+        overrides = [
+            "algo=bc",
+            "dataset=procgen_expert_1m",  # category 1M_E: the folder the expert recipe wrote
+            f"env.game={game}",
+            f"env.splits.train.stop={n}",
+            f"paths.data_dir={data_dir}",
+            f"paths.output_dir={out / f'levels{n}' / 'bc'}",
+            f"seed={seed}",
+            f"trainer.max_epochs={epochs}",
+            f"callbacks.online_evaluation.episodes={val_episodes}",
+            f"callbacks.online_evaluation.num_envs={val_episodes}",
+            f"final_eval.episodes={eval_episodes}",
+            "final_eval.num_envs=32",
+            "final_eval.splits=[train,test]",
+            "dataset.in_memory=true",
+            # sample from BC's softmax, as the official BC did: the behaviour policy is stochastic, and greedy
+            # actions of its imitation score far below its return
+            "algo.module.action_selection=sample",
+            "++overwrite=true",  # `++`: add the key or override it
+            f"algo.precision={precision}",
+        ]
+        if threads:  # else train() resolves the same default itself, and records why
+            overrides.append(f"++threads={threads}")
+        bc = train(_compose("train", overrides))
+        stage_seconds[f"train_and_evaluate_bc_levels{n}"] = time.time() - mark
+        runs[n] = {
+            "dataset": {
+                "episodes": collection["episodes"],
+                "transitions": collection["transitions"],
+                "mean_return": collection["mean_return"],
+            },
+            "results": recorded_path(out / f"levels{n}" / "bc" / "results.json"),
+        }
+        rows.append(
+            _row(f"BC, {n} levels", n, bc["splits"]["train"]["returns"], bc["splits"]["test"]["returns"], seed)
+        )
 
-    print(f"[3/4] training BC offline on {collection['transitions']} transitions ({epochs} epochs max)")
-    overrides = [
-        "algo=bc",
-        "dataset=procgen_expert_1m",  # category 1M_E: the folder the expert recipe wrote
-        f"env.game={game}",
-        f"env.splits.train.stop={train_levels}",
-        f"paths.data_dir={data_dir}",
-        f"paths.output_dir={out / 'bc'}",
-        f"seed={seed}",
-        f"trainer.max_epochs={epochs}",
-        f"callbacks.online_evaluation.episodes={val_episodes}",
-        f"callbacks.online_evaluation.num_envs={val_episodes}",
-        f"final_eval.episodes={eval_episodes}",
-        "final_eval.num_envs=32",
-        "dataset.in_memory=true",
-        # sample from BC's softmax, as the official BC did: the behaviour policy is stochastic, and greedy
-        # actions of its imitation score about half its return on starpilot
-        "algo.module.action_selection=sample",
-        "++overwrite=true",  # `++`: add the key or override it
-        f"algo.precision={precision}",
-    ]
-    if threads:  # else train() resolves the same default itself, and records why
-        overrides.append(f"++threads={threads}")
     mark = time.time()
-    bc = train(_compose("train", overrides))
-    stage_seconds["train_and_evaluate_bc"] = time.time() - mark
-    mark = time.time()
-    test_levels = procgen.LevelSplit("test", 250, None)
-    random_test = _random_baseline(game, test_levels, eval_episodes, seed + 1)
-    # the online policy itself, for comparison
+    many = procgen.LevelSplit("train", 0, max(levels))
     behaviour = load_policy(checkpoint, game, precision=_PPO_PRECISION[precision], seed=seed)
-    behaviour_train = procgen.evaluate(behaviour, game, train_split, eval_episodes, num_envs=32, seed=seed)
-    behaviour_test = procgen.evaluate(behaviour, game, test_levels, eval_episodes, num_envs=32, seed=seed + 1)
+    for name, policy in (("PPO behaviour policy (online)", behaviour), ("random policy", None)):
+        policy = policy or procgen.RandomPolicy(seed)
+        on_train = procgen.evaluate(policy, game, many, eval_episodes, num_envs=32, seed=seed)
+        on_test = procgen.evaluate(policy, game, TEST_LEVELS, eval_episodes, num_envs=32, seed=seed + 1)
+        rows.append(_row(name, max(levels), on_train.returns, on_test.returns, seed))
     stage_seconds["evaluate_baselines"] = time.time() - mark
 
-    print("[4/4] results")
-    rows = {
-        "random policy": (random_train.mean, random_test.mean),
-        "PPO behaviour policy (online)": (behaviour_train.mean, behaviour_test.mean),
-        "behaviour data (train levels)": (collection["mean_return"], None),
-        "BC": (bc["splits"]["train"]["mean"], bc["splits"]["test"]["mean"]),
-    }
+    print(f"[{steps}/{steps}] results")
     summary = {
         "game": game,
         "checkpoint": recorded_path(checkpoint),
-        "dataset": {
-            "episodes": collection["episodes"],
-            "transitions": collection["transitions"],
-            "mean_return": collection["mean_return"],
-        },
-        "random": {"train": random_train.mean, "test": random_test.mean},
-        "ppo": {"train": behaviour_train.mean, "test": behaviour_test.mean},
-        "bc": {
-            "train": rows["BC"][0],
-            "test": rows["BC"][1],
-            "gap": rows["BC"][0] - rows["BC"][1],
-            "results": recorded_path(out / "bc" / "results.json"),
-        },
+        "transitions_per_run": transitions,
+        "epochs": epochs,
+        "eval_episodes": eval_episodes,
+        "runs": {str(n): r for n, r in runs.items()},
+        "rows": rows,
         "seconds": time.time() - started,
         "stage_seconds": stage_seconds,
         # CPU time of this process: what the run costs on a busy machine, where wall time includes waiting
@@ -190,52 +242,65 @@ def run(
         "precision": resolved.to_dict(),
         "threads": thread_choice.to_dict(),
     }
-    _print_table(game, rows, train_levels)
-    summary["plot"] = str(_plot(out / "quickstart.png", game, rows))
+    _print_table(game, rows)
+    summary["plot"] = recorded_path(_plot(out / "quickstart.png", game, rows))
     from gendgrl.utils import atomic_write_json
 
     atomic_write_json(out / "quickstart.json", summary)
-    better = collection["mean_return"] > random_train.mean
+    few, most = rows[levels.index(min(levels))], rows[levels.index(max(levels))]
+    apart = few["gap"][1] > most["gap"][2]
     print(
-        f"behaviour data mean return {collection['mean_return']:.2f} "
-        f"vs random policy {random_train.mean:.2f} "
-        f"on the same levels ({'better' if better else 'NOT better'}); plot: {summary['plot']}; "
-        f"total {summary['seconds'] / 60:.1f} min ({summary['cpu_seconds'] / 60:.1f} min of CPU time)"
+        f"BC's gap from {min(levels)} levels: {_fmt(few['gap'])}; from {max(levels)} levels: "
+        f"{_fmt(most['gap'])} ({'intervals apart' if apart else 'intervals overlap'}). "
+        f"plot: {summary['plot']}; total {summary['seconds'] / 60:.1f} min "
+        f"({summary['cpu_seconds'] / 60:.1f} min of CPU time)"
     )
     return summary
 
 
-def _print_table(game: str, rows: dict[str, tuple[float, float | None]], train_levels: int) -> None:
+def _fmt(stat: tuple[float, float, float]) -> str:
+    return f"{stat[0]:.2f} [{stat[1]:.2f}, {stat[2]:.2f}]"
+
+
+def _print_table(game: str, rows: list[dict[str, Any]]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"quickstart: {game}, train levels [0, {train_levels}), test levels [250, 2^31)")
-    for col in ("policy", "train return", "test return", "gap (train - test)"):
+    table = Table(
+        title=f"quickstart: {game}; train = the policy's training levels [0, N), test = levels [250, 2^31); "
+        "mean [95% bootstrap interval over episodes]"
+    )
+    for col in ("policy", "train levels", "train return", "test return", "gap (train - test)"):
         table.add_column(col)
-    for name, (train, test) in rows.items():
-        gap = "" if test is None else f"{train - test:.2f}"
-        table.add_row(name, f"{train:.2f}", "" if test is None else f"{test:.2f}", gap)
-    Console().print(table)
+    for row in rows:
+        table.add_row(
+            row["policy"], f"[0, {row['train_levels']})", _fmt(row["train"]), _fmt(row["test"]), _fmt(row["gap"])
+        )
+    console = Console()
+    Console(width=max(console.width, 110)).print(table)  # one line per row, also in an 80-column log
 
 
-def _plot(path: Path, game: str, rows: dict[str, tuple[float, float | None]]) -> Path:
+def _plot(path: Path, game: str, rows: list[dict[str, Any]]) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = [n for n, (_, test) in rows.items() if test is not None]
-    x = np.arange(len(names))
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    ax.bar(x - 0.2, [rows[n][0] for n in names], 0.4, label="train levels")
-    ax.bar(x + 0.2, [rows[n][1] for n in names], 0.4, label="test levels")
-    data_return = next(train for name, (train, test) in rows.items() if test is None)
-    ax.axhline(data_return, color="gray", linestyle="--", label="behaviour data")
-    ax.set_xticks(x, [n.replace(" (", "\n(") for n in names], fontsize=8)
-    ax.set_ylim(top=1.3 * max(data_return, *(v for n in names for v in rows[n])))
-    ax.set_ylabel("mean episode return")
-    ax.set_title(f"{game}: the generalization gap of BC")
-    ax.legend(loc="upper left", fontsize=8, ncols=3)
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    for offset, key, label in ((-0.2, "train", "training levels"), (0.2, "test", "test levels")):
+        means = np.array([r[key][0] for r in rows])
+        errors = np.array([[r[key][0] - r[key][1] for r in rows], [r[key][2] - r[key][0] for r in rows]])
+        ax.bar(x + offset, means, 0.4, yerr=errors, capsize=3, label=label)
+    for i, row in enumerate(rows):
+        top = max(row["train"][2], row["test"][2])
+        ax.annotate(f"gap {row['gap'][0]:.1f}", (i, top), textcoords="offset points", xytext=(0, 4),
+                    ha="center", fontsize=8)  # fmt: skip
+    ax.set_xticks(x, [r["policy"].replace(" (", "\n(").replace(", ", "\n") for r in rows], fontsize=8)
+    ax.set_ylim(top=1.25 * max(r[k][2] for r in rows for k in ("train", "test")))
+    ax.set_ylabel("mean episode return (95% CI)")
+    ax.set_title(f"{game}: BC's generalization gap from few and from many training levels")
+    ax.legend(loc="upper right", fontsize=8, ncols=2)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -257,7 +322,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--train-levels", type=int, default=200, help="the data's levels: [0, N) (the paper: 200)"
+        "--levels",
+        type=int,
+        nargs="+",
+        default=[10, 200],
+        help="level counts N: one dataset and one BC run on training levels [0, N) each (the paper: 200)",
     )
     parser.add_argument(
         "--threads", type=int, default=None, help="torch threads (default: the CPUs this process may use)"
@@ -276,7 +345,7 @@ def main(argv: list[str] | None = None) -> None:
         args.epochs,
         args.eval_episodes,
         seed=args.seed,
-        train_levels=args.train_levels,
+        levels=tuple(args.levels),
         threads=args.threads,
         precision=args.precision,
     )

@@ -33,6 +33,24 @@ def test_minilm_loads_offline_with_webshop_tokens(monkeypatch):
         load_encoder("bert-base-uncased", 30526)
 
 
+
+def test_encoder_layers_keeps_the_first_pretrained_layers():
+    """webshop_mini's encoder: MiniLM cut to its first 2 layers computes what those layers of the whole
+    model compute, and a module built with it (as a checkpoint rebuilds it) has 2 layers."""
+    tokenizer = load_tokenizer("minilm")
+    full = load_encoder("minilm", len(tokenizer)).eval()
+    cut = load_encoder("minilm", len(tokenizer), layers=2).eval()
+    assert len(cut.encoder.layer) == 2 and cut.config.num_hidden_layers == 2
+    inputs = tokenizer(["i need a red lipstick"], return_tensors="pt")
+    with torch.no_grad():
+        second = full(**inputs, output_hidden_states=True).hidden_states[2]
+        torch.testing.assert_close(cut(**inputs).last_hidden_state, second)
+    module = WebShopCQL(encoder="minilm", encoder_layers=2)
+    assert len(module.network.bert.encoder.layer) == 2 == len(module.target_network.bert.encoder.layer)
+    assert module.hparams.encoder_layers == 2
+    with pytest.raises(ValueError, match="encoder_layers=7, but encoder 'minilm' has 6 layers"):
+        load_encoder("minilm", len(tokenizer), layers=7)
+
 def test_scores_are_padded_per_state_and_independent_of_batching():
     torch.manual_seed(0)
     tokenizer = load_tokenizer("tiny")

@@ -71,7 +71,8 @@ class TextChoiceMixin:
     log_batch_size: ClassVar[int | None] = 1  # Lightning cannot infer it from a dict of ragged token tensors
 
     def init_text(self, encoder: str, action_selection: str, lr_schedule: str, weight_decay: float,
-                  step_schedule: str, rollout_action_tokens: int) -> None:  # fmt: skip
+                  step_schedule: str, rollout_action_tokens: int,
+                  encoder_layers: int | None = None) -> None:  # fmt: skip
         if step_schedule not in STEP_SCHEDULES:
             raise ValueError(f"unknown step_schedule {step_schedule!r}; choose one of {STEP_SCHEDULES}")
         if not 1 <= int(rollout_action_tokens) <= 512:
@@ -84,6 +85,7 @@ class TextChoiceMixin:
         if lr_schedule not in ("linear", "constant"):
             raise ValueError(f"unknown lr_schedule {lr_schedule!r}; choose 'linear' or 'constant'")
         self.encoder_name = encoder
+        self.encoder_layers = encoder_layers
         self.lr_schedule = lr_schedule
         self.weight_decay = weight_decay
         self.step_schedule = step_schedule
@@ -93,7 +95,9 @@ class TextChoiceMixin:
         self.tokenizer = load_tokenizer(encoder)
 
     def scorer(self, heads: tuple[str, ...]) -> TextChoiceScorer:
-        return TextChoiceScorer(self.encoder_name, heads=heads, vocab_size=len(self.tokenizer))
+        return TextChoiceScorer(
+            self.encoder_name, heads=heads, vocab_size=len(self.tokenizer), encoder_layers=self.encoder_layers
+        )
 
     def acting_scores(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         raise NotImplementedError
@@ -180,12 +184,14 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
         weight_decay: float = 0.0,
         step_schedule: str = "lightning",
         rollout_action_tokens: int = MAX_ACTION_TOKENS,
+        encoder_layers: int | None = None,
     ):
         # num_actions=1: the base keeps every 1-output Linear (the score heads) in fp32 under autocast
         super().__init__(num_actions=1, lr=lr, action_selection="greedy")
         self.save_hyperparameters()
         self.init_text(
-            encoder, action_selection, lr_schedule, weight_decay, step_schedule, rollout_action_tokens
+            encoder, action_selection, lr_schedule, weight_decay, step_schedule, rollout_action_tokens,
+            encoder_layers,
         )
         self.action_selection = action_selection
         self.network = self.scorer(("policy",))
@@ -215,6 +221,7 @@ class TextQLearning(TextChoiceMixin, QLearningAlgorithm):
         weight_decay: float = 0.0,
         step_schedule: str = "lightning",
         rollout_action_tokens: int = MAX_ACTION_TOKENS,
+        encoder_layers: int | None = None,
     ):
         if target_update not in TEXT_TARGET_UPDATES:
             raise ValueError(f"unknown target_update {target_update!r}; choose one of {TEXT_TARGET_UPDATES}")
@@ -231,7 +238,9 @@ class TextQLearning(TextChoiceMixin, QLearningAlgorithm):
             action_selection="greedy",
         )
         self.target_rule = target_update
-        self.init_text(encoder, "greedy", lr_schedule, weight_decay, step_schedule, rollout_action_tokens)
+        self.init_text(
+            encoder, "greedy", lr_schedule, weight_decay, step_schedule, rollout_action_tokens, encoder_layers
+        )
 
     @torch.no_grad()
     def update_targets(self) -> None:

@@ -75,8 +75,9 @@ def load_tokenizer(encoder: str = "minilm"):
     return tokenizer
 
 
-def load_encoder(encoder: str, vocab_size: int) -> nn.Module:
-    """A BertModel: a preset's or a folder's weights, or a tiny random one; embeddings fit the vocab."""
+def load_encoder(encoder: str, vocab_size: int, layers: int | None = None) -> nn.Module:
+    """A BertModel: a preset's or a folder's weights, or a tiny random one; embeddings fit the vocab.
+    `layers` keeps only the first N transformer layers (a cheaper pretrained encoder for CPU studies)."""
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     from transformers import BertConfig, BertModel
     from transformers.utils import logging as hf_logging
@@ -90,6 +91,15 @@ def load_encoder(encoder: str, vocab_size: int) -> nn.Module:
         model = BertModel.from_pretrained(str(_weights_dir(encoder)), local_files_only=True,
                                           add_pooling_layer=False)  # fmt: skip
     model.resize_token_embeddings(vocab_size)
+    if layers is not None:
+        available = model.config.num_hidden_layers
+        if not 1 <= int(layers) <= available:
+            raise ValueError(
+                f"encoder_layers={layers}, but encoder {encoder!r} has {available} layers: choose 1 to "
+                f"{available}, or null for all of them"
+            )
+        model.encoder.layer = model.encoder.layer[: int(layers)]
+        model.config.num_hidden_layers = int(layers)
     return model
 
 
@@ -137,13 +147,17 @@ class TextChoiceScorer(nn.Module):
     """Scores every offered action of every state: forward(batch) -> {head: (B, max actions)}."""
 
     def __init__(
-        self, encoder: str = "minilm", heads: tuple[str, ...] = ("score",), vocab_size: int | None = None
+        self,
+        encoder: str = "minilm",
+        heads: tuple[str, ...] = ("score",),
+        vocab_size: int | None = None,
+        encoder_layers: int | None = None,
     ):
         super().__init__()
         if vocab_size is None:
             vocab_size = len(load_tokenizer(encoder))
         self.encoder_name = encoder
-        self.bert = load_encoder(encoder, vocab_size)
+        self.bert = load_encoder(encoder, vocab_size, encoder_layers)
         hidden = self.bert.config.hidden_size
         self.attention = BiAttention(hidden)
         self.heads = nn.ModuleDict({name: ScoreHead(hidden) for name in heads})

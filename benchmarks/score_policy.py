@@ -1,0 +1,43 @@
+"""Score a PPO behaviour policy against a random policy on the same seeded levels (assets/README.md).
+
+    python -m benchmarks.score_policy src/gendgrl/assets/ppo_coinrun.pt
+    python -m benchmarks.score_policy outputs/ppo/miner/levels0-200/seed0/final.pt --episodes 200
+
+Sampled actions (the policy's own behaviour, what collection records), fp32, 100 episodes per split by
+default: training levels [0, 200) with seed 0 and test levels [250, 2^31) with seed 1. Prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from gendgrl.envs import procgen
+from gendgrl.online.ppo import load_checkpoint, load_policy
+from gendgrl.utils import recorded_path
+
+SPLITS = ((procgen.LevelSplit("train", 0, 200), 0), (procgen.LevelSplit("test", 250, None), 1))
+
+
+def score(path: str, episodes: int = 100) -> dict:
+    meta = load_checkpoint(path)
+    game = meta["game"]
+    out = {"checkpoint": recorded_path(path), "game": game, "env_steps": meta.get("env_steps"),
+           "update": meta.get("update"), "episodes": episodes}  # fmt: skip
+    for split, seed in SPLITS:
+        policy = load_policy(path, game, precision="fp32", seed=seed)
+        result = procgen.evaluate(policy, game, split, episodes, num_envs=32, seed=seed)
+        random = procgen.evaluate(procgen.RandomPolicy(seed), game, split, episodes, num_envs=32, seed=seed)
+        out[split.name] = {"policy_mean": result.mean, "policy_std": float(np.std(result.returns)),
+                           "random_mean": random.mean}  # fmt: skip
+    return out
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.score_policy", description=__doc__)
+    parser.add_argument("checkpoint")
+    parser.add_argument("--episodes", type=int, default=100)
+    args = parser.parse_args()
+    print(json.dumps(score(args.checkpoint, args.episodes), indent=2))

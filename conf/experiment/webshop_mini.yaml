@@ -1,0 +1,33 @@
+# @package _global_
+# The WebShop study at CPU scale: BC, BCQ and CQL on 80 scripted-expert episodes at the human data's noise
+# (conf/dataset/webshop_mini.yaml), on the default generated shop, 3 seeds; score and success rate on test
+# goals and train_eval goals. Results: docs/results/webshop_mini/.
+#   python train.py -m experiment=webshop_mini hydra/launcher=local
+#   gendgrl-report multirun/train/<date>
+# Scaled from the paper's WebShop setup (every other value is the paper's table: lr 5e-5, AdamW, linear decay,
+# BCQ threshold 0.5 / target every 100 updates, CQL alpha 7 / target every 1000 updates, tau 0.005):
+# - encoder: the first 2 of MiniLM-L6's 6 pretrained layers (about 2.5x faster to train on a CPU core);
+# - updates of 8 transitions (a batch of 8, no accumulation) instead of 32 (a batch of 1, 32 accumulated),
+#   so the small dataset gives 4x as many updates per epoch;
+# - 4 epochs for every algorithm (the paper: BC 10, BCQ and CQL 15); validation on the first 30 validation
+#   goals after every epoch (best checkpoint by validation score).
+defaults:
+  - override /env: webshop
+  - override /dataset: webshop_mini
+algo:
+  batch_size: 8
+  epochs: 4
+  webshop_module:
+    encoder_layers: 2
+trainer:
+  accumulate_grad_batches: 1
+env:
+  val_goals: 30
+threads: 1
+report:
+  experiment: webshop_mini
+hydra:
+  sweeper:
+    params:
+      algo: bc,bcq,cql
+      seed: 0,1,2

@@ -1,0 +1,40 @@
+"""The quickstart's numbers: bootstrap intervals over episodes, its inputs refused before any work."""
+
+import numpy as np
+import pytest
+
+from gendgrl import quickstart
+
+
+def test_mean_interval_holds_the_mean_and_narrows_with_more_episodes():
+    rng = np.random.default_rng(0)
+    few = rng.choice([0.0, 10.0], size=50)
+    many = rng.choice([0.0, 10.0], size=800)
+    mean, low, high = quickstart.mean_interval(few)
+    assert low < mean < high and mean == pytest.approx(few.mean())
+    _, many_low, many_high = quickstart.mean_interval(many)
+    assert many_high - many_low < (high - low) / 2
+    assert quickstart.mean_interval([10.0] * 5) == (10.0, 10.0, 10.0)  # every episode the same
+
+
+def test_gap_interval_tells_a_real_gap_from_none():
+    rng = np.random.default_rng(1)
+    train = rng.choice([0.0, 10.0], size=200, p=[0.1, 0.9])  # ~9
+    test = rng.choice([0.0, 10.0], size=200, p=[0.6, 0.4])  # ~4
+    gap, low, high = quickstart.gap_interval(train, test)
+    assert gap == pytest.approx(train.mean() - test.mean()) and 0 < low < gap < high
+    same_gap, same_low, same_high = quickstart.gap_interval(train, rng.permutation(train))
+    assert same_gap == pytest.approx(0.0) and same_low < 0 < same_high
+
+
+@pytest.mark.parametrize("levels", [(0, 200), (10, 201), (10, 10), ()])
+def test_bad_level_counts_are_refused_before_any_work(tmp_path, levels):
+    with pytest.raises(ValueError, match=r"--levels.*distinct level counts in \[1, 200\]"):
+        quickstart.run(tmp_path / "out", levels=levels)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_game_without_a_shipped_policy_names_the_shipped_ones():
+    with pytest.raises(FileNotFoundError, match=r"no behaviour policy shipped for 'maze' \(shipped: .*coinrun"):
+        quickstart.shipped_checkpoint("maze")
+    assert quickstart.shipped_checkpoint().name == f"ppo_{quickstart.QUICKSTART_GAME}.pt"
