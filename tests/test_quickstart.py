@@ -35,6 +35,8 @@ def test_bad_level_counts_are_refused_before_any_work(tmp_path, levels):
 
 
 def test_a_game_without_a_shipped_policy_names_the_shipped_ones():
-    with pytest.raises(FileNotFoundError, match=r"no behaviour policy shipped for 'maze' \(shipped: .*coinrun"):
+    with pytest.raises(
+        FileNotFoundError, match=r"no behaviour policy shipped for 'maze' \(shipped: .*coinrun"
+    ):
         quickstart.shipped_checkpoint("maze")
     assert quickstart.shipped_checkpoint().name == f"ppo_{quickstart.QUICKSTART_GAME}.pt"

@@ -212,7 +212,9 @@ def run(
             "results": recorded_path(out / f"levels{n}" / "bc" / "results.json"),
         }
         rows.append(
-            _row(f"BC, {n} levels", n, bc["splits"]["train"]["returns"], bc["splits"]["test"]["returns"], seed)
+            _row(
+                f"BC, {n} levels", n, bc["splits"]["train"]["returns"], bc["splits"]["test"]["returns"], seed
+            )
         )
 
     mark = time.time()
@@ -274,7 +276,11 @@ def _print_table(game: str, rows: list[dict[str, Any]]) -> None:
         table.add_column(col)
     for row in rows:
         table.add_row(
-            row["policy"], f"[0, {row['train_levels']})", _fmt(row["train"]), _fmt(row["test"]), _fmt(row["gap"])
+            row["policy"],
+            f"[0, {row['train_levels']})",
+            _fmt(row["train"]),
+            _fmt(row["test"]),
+            _fmt(row["gap"]),
         )
     console = Console()
     Console(width=max(console.width, 110)).print(table)  # one line per row, also in an 80-column log

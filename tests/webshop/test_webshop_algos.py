@@ -33,7 +33,6 @@ def test_minilm_loads_offline_with_webshop_tokens(monkeypatch):
         load_encoder("bert-base-uncased", 30526)
 
 
-
 def test_encoder_layers_keeps_the_first_pretrained_layers():
     """webshop_mini's encoder: MiniLM cut to its first 2 layers computes what those layers of the whole
     model compute, and a module built with it (as a checkpoint rebuilds it) has 2 layers."""
@@ -50,6 +49,7 @@ def test_encoder_layers_keeps_the_first_pretrained_layers():
     assert module.hparams.encoder_layers == 2
     with pytest.raises(ValueError, match="encoder_layers=7, but encoder 'minilm' has 6 layers"):
         load_encoder("minilm", len(tokenizer), layers=7)
+
 
 def test_scores_are_padded_per_state_and_independent_of_batching():
     torch.manual_seed(0)

@@ -190,7 +190,12 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
         super().__init__(num_actions=1, lr=lr, action_selection="greedy")
         self.save_hyperparameters()
         self.init_text(
-            encoder, action_selection, lr_schedule, weight_decay, step_schedule, rollout_action_tokens,
+            encoder,
+            action_selection,
+            lr_schedule,
+            weight_decay,
+            step_schedule,
+            rollout_action_tokens,
             encoder_layers,
         )
         self.action_selection = action_selection
