@@ -5,6 +5,8 @@ is a `ConfigError` (one line, exit 2). Checked here:
 
 * the learning rate (`algo.module.lr`, `algo.webshop_module.lr`): a number in (0, 1];
 * `env.max_episode_steps`: null (the game's own limit) or an integer >= 1;
+* `algo.webshop_module.encoder_layers`: null (every layer) or an integer >= 1 (the encoder's own count is
+  checked when it loads);
 * the keys under `algo`, so a typo in a `+` key is refused instead of ignored. The extension points, the
   keys that may be added with `+`, are:
 
@@ -74,6 +76,12 @@ def check_config_values(cfg: DictConfig) -> None:
         raise ConfigError(
             f"env.max_episode_steps={steps!r}: must be an integer >= 1 (steps before an evaluation episode "
             "is cut), or null for the game's own limit"
+        )
+    layers = OmegaConf.select(cfg, "algo.webshop_module.encoder_layers", default=None)
+    if layers is not None and (isinstance(layers, bool) or not isinstance(layers, int) or layers < 1):
+        raise ConfigError(
+            f"algo.webshop_module.encoder_layers={layers!r}: must be an integer >= 1 (keep the encoder's "
+            "first N layers; MiniLM has 6), or null for all of them"
         )
 
 

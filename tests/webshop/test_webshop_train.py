@@ -126,3 +126,21 @@ def test_env_and_dataset_must_match(tmp_path, catalogue_1k):
         validate(tiny_config(tmp_path, "dataset=webshop_expert"))
     with pytest.raises(ConfigError, match="'synthetic' is not a WebShop dataset but env is 'webshop'"):
         validate(webshop_config(tmp_path, catalogue_1k, "dataset=synthetic"))
+
+
+@pytest.mark.parametrize("layers", ["0", "-2", "true", "two"])
+def test_a_bad_encoder_layer_count_is_refused_before_any_work(tmp_path, catalogue_1k, layers):
+    cfg = webshop_config(tmp_path, catalogue_1k, f"algo.webshop_module.encoder_layers={layers}")
+    with pytest.raises(ConfigError, match=r"encoder_layers=.*: must be an integer >= 1 .* or null"):
+        train(cfg)
+    assert not (tmp_path / "bc").exists() and not (tmp_path / "data").exists()
+
+
+def test_the_webshop_mini_experiment_composes_its_scaled_settings(tmp_path):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(config_name="train", overrides=["experiment=webshop_mini", "algo=cql"])
+    assert cfg.dataset.name == "webshop_mini" and cfg.dataset.generate.episodes == 80
+    assert cfg.dataset.generate.noise == "human"
+    assert cfg.algo.webshop_module.encoder_layers == 2 and cfg.algo.webshop_module.encoder == "minilm"
+    assert (cfg.algo.batch_size, cfg.trainer.accumulate_grad_batches, cfg.algo.epochs) == (8, 1, 4)
+    assert cfg.algo.webshop_module.alpha == 7.0  # the rest is the paper's table
