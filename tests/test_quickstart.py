@@ -40,3 +40,21 @@ def test_a_game_without_a_shipped_policy_names_the_shipped_ones():
     ):
         quickstart.shipped_checkpoint("maze")
     assert quickstart.shipped_checkpoint().name == f"ppo_{quickstart.QUICKSTART_GAME}.pt"
+
+
+@pytest.mark.parametrize("argv", [["--epochs", "0"], ["--transitions", "-5"], ["--levels", "300"]])
+def test_the_command_says_a_bad_argument_in_one_line(tmp_path, capsys, argv):
+    with pytest.raises(SystemExit) as exit_:
+        quickstart.main(["--out", str(tmp_path / "out"), *argv])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error: --" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_intervals_refuse_no_episodes_and_give_the_point_for_one():
+    with pytest.raises(ValueError, match="non-empty list of finite numbers"):
+        quickstart.mean_interval([])
+    with pytest.raises(ValueError, match="non-empty list of finite numbers"):
+        quickstart.gap_interval([1.0, float("nan")], [1.0, 2.0])
+    assert quickstart.gap_interval([5.0], [1.0, 2.0, 3.0]) == (3.0, 3.0, 3.0)

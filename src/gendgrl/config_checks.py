@@ -83,6 +83,19 @@ def check_config_values(cfg: DictConfig) -> None:
             f"algo.webshop_module.encoder_layers={layers!r}: must be an integer >= 1 (keep the encoder's "
             "first N layers; MiniLM has 6), or null for all of them"
         )
+    if layers is not None:
+        from gendgrl.models.text import encoder_layer_count
+
+        encoder = str(OmegaConf.select(cfg, "algo.webshop_module.encoder", default="minilm"))
+        try:
+            available = encoder_layer_count(encoder)
+        except (ImportError, OSError, KeyError, ValueError):
+            available = None  # a missing encoder is said where it is loaded, with what to install
+        if available is not None and layers > available:
+            raise ConfigError(
+                f"algo.webshop_module.encoder_layers={layers}: encoder {encoder!r} has {available} "
+                f"layer{'s' if available != 1 else ''}; choose 1 to {available}, or null for all of them"
+            )
 
 
 def constructor_parameters(cls: type) -> set[str] | None:

@@ -5,8 +5,8 @@
     python -m gendgrl.quickstart --checkpoint outputs/ppo/coinrun/levels0-200/seed0/final.pt
     python -m gendgrl.quickstart --precision 32-true   # what a CPU without AMX / AVX512-BF16 gets from auto
 
-Sized for 10 minutes on 2 quiet CPU cores in fp32 (a CPU with AVX2 only, where `precision: auto` resolves to
-32-true), evaluation included; bf16 on a CPU with AMX is faster still.
+One run takes about 9 minutes of CPU time in fp32 (a CPU with AVX2 only, where `precision: auto` resolves to
+32-true), evaluation included (README, "Set-up"); bf16 on a CPU with AMX is faster.
 
 1. The behaviour policy: a small PPO checkpoint for coinrun shipped in `gendgrl/assets/` (trained on levels
    [0, 200) with this package's own command; see assets/README.md), or `--checkpoint` (a
@@ -35,8 +35,21 @@ from gendgrl.utils import recorded_path
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-QUICKSTART_GAME = "coinrun"  # its levels are learnt by heart from few of them (Cobbe et al. 2019)
+QUICKSTART_GAME = "coinrun"  # the game of Cobbe et al. (2019)'s study of overfitting to training levels
 TEST_LEVELS = procgen.LevelSplit("test", 250, None)
+
+
+class QuickstartArgumentError(ValueError):
+    """A bad quickstart argument, found before any work."""
+
+
+def _errors() -> tuple[type[Exception], ...]:
+    """What a bad argument raises (said in one line by main): ours, and the project's config errors."""
+    from gendgrl.hardware import HardwareConfigError
+    from gendgrl.online.ppo import CheckpointError
+    from gendgrl.runs import ConfigError
+
+    return QuickstartArgumentError, FileNotFoundError, CheckpointError, ConfigError, HardwareConfigError
 
 
 def shipped_checkpoint(game: str = QUICKSTART_GAME) -> Path:
@@ -58,12 +71,19 @@ def _compose(config_name: str, overrides: list[str]):
         return compose(config_name=config_name, overrides=overrides)
 
 
+def _episodes(returns: Any) -> np.ndarray:
+    x = np.asarray(returns, dtype=float)
+    if x.ndim != 1 or len(x) == 0 or not np.isfinite(x).all():
+        raise ValueError(f"episode returns must be a non-empty list of finite numbers, got {returns!r:.80}")
+    return x
+
+
 def mean_interval(returns: Any, seed: int = 0, resamples: int = 2000) -> tuple[float, float, float]:
     """Mean and its 95% percentile-bootstrap interval over episodes."""
     from scipy.stats import bootstrap
 
-    x = np.asarray(returns, dtype=float)
-    if np.ptp(x) == 0:  # every episode the same: the interval is the point
+    x = _episodes(returns)
+    if len(x) < 2 or np.ptp(x) == 0:  # one episode, or every episode the same: the interval is the point
         return float(x.mean()), float(x.mean()), float(x.mean())
     ci = bootstrap((x,), np.mean, n_resamples=resamples, method="percentile", random_state=seed)
     return float(x.mean()), float(ci.confidence_interval.low), float(ci.confidence_interval.high)
@@ -73,9 +93,9 @@ def gap_interval(train: Any, test: Any, seed: int = 0, resamples: int = 2000) ->
     """Train minus test mean return, with a 95% bootstrap interval (the two episode sets resampled apart)."""
     from scipy.stats import bootstrap
 
-    a, b = np.asarray(train, dtype=float), np.asarray(test, dtype=float)
+    a, b = _episodes(train), _episodes(test)
     gap = float(a.mean() - b.mean())
-    if np.ptp(a) == 0 and np.ptp(b) == 0:
+    if min(len(a), len(b)) < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
         return gap, gap, gap
     ci = bootstrap(
         (a, b),
@@ -123,10 +143,16 @@ def run(
 
     started, cpu_started = time.time(), time.process_time()
     if precision not in _PPO_PRECISION:
-        raise ValueError(f"unknown precision {precision!r}; choose one of {', '.join(_PPO_PRECISION)}")
+        raise QuickstartArgumentError(
+            f"unknown precision {precision!r}; choose one of {', '.join(_PPO_PRECISION)}"
+        )
+    for name, value in (("transitions", transitions), ("epochs", epochs), ("eval-episodes", eval_episodes),
+                        ("val-episodes", val_episodes)):  # fmt: skip
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise QuickstartArgumentError(f"--{name} {value}: must be an integer >= 1")
     levels = tuple(int(n) for n in levels)
     if not levels or any(not 1 <= n <= 200 for n in levels) or len(set(levels)) != len(levels):
-        raise ValueError(
+        raise QuickstartArgumentError(
             f"--levels {' '.join(map(str, levels))}: give distinct level counts in [1, 200] (training levels "
             "are [0, N); validation starts at 200)"
         )
@@ -320,7 +346,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default="outputs/quickstart", help="folder for data, runs, table and plot")
     parser.add_argument("--checkpoint", default=None, help="behaviour policy (default: the shipped one)")
     parser.add_argument(
-        "--transitions", type=int, default=16_000, help="dataset size (running episodes then finish: ~20k)"
+        "--transitions", type=int, default=16_000, help="dataset size (running episodes then finish: ~18k)"
     )
     parser.add_argument("--epochs", type=int, default=3, help="BC epochs at most (early stopping on val)")
     parser.add_argument(
@@ -344,17 +370,20 @@ def main(argv: list[str] | None = None) -> None:
         help="auto = bf16 only on a CPU with AMX / AVX512-BF16, else 32-true",
     )
     args = parser.parse_args(argv)
-    run(
-        Path(args.out),
-        args.checkpoint,
-        args.transitions,
-        args.epochs,
-        args.eval_episodes,
-        seed=args.seed,
-        levels=tuple(args.levels),
-        threads=args.threads,
-        precision=args.precision,
-    )
+    try:
+        run(
+            Path(args.out),
+            args.checkpoint,
+            args.transitions,
+            args.epochs,
+            args.eval_episodes,
+            seed=args.seed,
+            levels=tuple(args.levels),
+            threads=args.threads,
+            precision=args.precision,
+        )
+    except _errors() as exc:  # what a bad argument raises: one line, not a traceback
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
 
 
 if __name__ == "__main__":

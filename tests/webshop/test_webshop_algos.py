@@ -47,7 +47,7 @@ def test_encoder_layers_keeps_the_first_pretrained_layers():
     module = WebShopCQL(encoder="minilm", encoder_layers=2)
     assert len(module.network.bert.encoder.layer) == 2 == len(module.target_network.bert.encoder.layer)
     assert module.hparams.encoder_layers == 2
-    with pytest.raises(ValueError, match="encoder_layers=7, but encoder 'minilm' has 6 layers"):
+    with pytest.raises(ValueError, match="encoder_layers=7, but encoder .minilm. has 6 layers"):
         load_encoder("minilm", len(tokenizer), layers=7)
 
 

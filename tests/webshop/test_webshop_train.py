@@ -144,3 +144,10 @@ def test_the_webshop_mini_experiment_composes_its_scaled_settings(tmp_path):
     assert cfg.algo.webshop_module.encoder_layers == 2 and cfg.algo.webshop_module.encoder == "minilm"
     assert (cfg.algo.batch_size, cfg.trainer.accumulate_grad_batches, cfg.algo.epochs) == (8, 1, 4)
     assert cfg.algo.webshop_module.alpha == 7.0  # the rest is the paper's table
+
+
+def test_more_encoder_layers_than_the_encoder_has_is_refused_before_any_work(tmp_path, catalogue_1k):
+    cfg = webshop_config(tmp_path, catalogue_1k, "algo.webshop_module.encoder_layers=2")  # tiny has 1
+    with pytest.raises(ConfigError, match=r"encoder_layers=2: encoder 'tiny' has 1 layer; choose 1 to 1"):
+        train(cfg)
+    assert not (tmp_path / "bc").exists() and not (tmp_path / "data").exists()

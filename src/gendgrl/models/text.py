@@ -64,6 +64,15 @@ def _weights_dir(encoder: str) -> Path:
     return path
 
 
+def encoder_layer_count(encoder: str) -> int:
+    """The transformer layers of `encoder`, read from its config.json (no weights are loaded)."""
+    import json
+
+    if encoder == "tiny":
+        return TINY_CONFIG["num_hidden_layers"]
+    return int(json.loads((_weights_dir(encoder) / "config.json").read_text())["num_hidden_layers"])
+
+
 def load_tokenizer(encoder: str = "minilm"):
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     from transformers import AutoTokenizer
@@ -93,13 +102,13 @@ def load_encoder(encoder: str, vocab_size: int, layers: int | None = None) -> nn
     model.resize_token_embeddings(vocab_size)
     if layers is not None:
         available = model.config.num_hidden_layers
-        if not 1 <= int(layers) <= available:
+        if isinstance(layers, bool) or not isinstance(layers, int) or not 1 <= layers <= available:
             raise ValueError(
                 f"encoder_layers={layers}, but encoder {encoder!r} has {available} layers: choose 1 to "
                 f"{available}, or null for all of them"
             )
-        model.encoder.layer = model.encoder.layer[: int(layers)]
-        model.config.num_hidden_layers = int(layers)
+        model.encoder.layer = model.encoder.layer[:layers]
+        model.config.num_hidden_layers = layers
     return model
 
 
