@@ -4,7 +4,8 @@
     python -m benchmarks.score_policy outputs/ppo/miner/levels0-200/seed0/final.pt --episodes 200
 
 Sampled actions (the policy's own behaviour, what collection records), fp32, 100 episodes per split by
-default: training levels [0, 200) with seed 0 and test levels [250, 2^31) with seed 1. Prints JSON.
+default: the checkpoint's training levels (`train_levels`; [0, 200) if it records none) with seed 0 and test
+levels [250, 2^31) with seed 1. Prints JSON.
 """
 
 from __future__ import annotations
@@ -18,15 +19,19 @@ from gendgrl.envs import procgen
 from gendgrl.online.ppo import load_checkpoint, load_policy
 from gendgrl.utils import recorded_path
 
-SPLITS = ((procgen.LevelSplit("train", 0, 200), 0), (procgen.LevelSplit("test", 250, None), 1))
+TEST_LEVELS = procgen.LevelSplit("test", 250, None)
 
 
 def score(path: str, episodes: int = 100) -> dict:
+    if episodes < 1:
+        raise SystemExit(f"--episodes {episodes}: must be >= 1")
     meta = load_checkpoint(path)
     game = meta["game"]
+    train = meta.get("train_levels") or {"name": "train", "start": 0, "stop": 200}
+    splits = ((procgen.LevelSplit.from_config(dict(train)), 0), (TEST_LEVELS, 1))
     out = {"checkpoint": recorded_path(path), "game": game, "env_steps": meta.get("env_steps"),
            "update": meta.get("update"), "episodes": episodes}  # fmt: skip
-    for split, seed in SPLITS:
+    for split, seed in splits:
         policy = load_policy(path, game, precision="fp32", seed=seed)
         result = procgen.evaluate(policy, game, split, episodes, num_envs=32, seed=seed)
         random = procgen.evaluate(procgen.RandomPolicy(seed), game, split, episodes, num_envs=32, seed=seed)
