@@ -6,7 +6,7 @@
 #   gendgrl-report multirun/train/<date>
 # Scaled from the paper's WebShop setup (every other value is the paper's table: lr 5e-5, AdamW, linear decay,
 # BCQ threshold 0.5 / target every 100 updates, CQL alpha 7 / target every 1000 updates, tau 0.005):
-# - encoder: the first 2 of MiniLM-L6's 6 pretrained layers (about 2.5x faster to train on a CPU core);
+# - encoder: the first 2 of MiniLM-L6's 6 pretrained layers (a third of the transformer's cost per token);
 # - updates of 8 transitions (a batch of 8, no accumulation) instead of 32 (a batch of 1, 32 accumulated),
 #   so the small dataset gives 4x as many updates per epoch;
 # - 4 epochs for every algorithm (the paper: BC 10, BCQ and CQL 15); validation on the first 30 validation
