@@ -37,6 +37,24 @@ def _synthetic_args(spec: dict[str, Any]) -> dict[str, Any]:
     return args
 
 
+def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path) -> list[str]:
+    """The `collect.py` run that makes a dataset on first use (`dataset.collect`): its recipe, game and
+    checkpoint, writing the episodes into `raw_dir`, plus `overrides`. The caller converts them into
+    `store_dir` under the store's lock, which it holds while this runs (so it builds no store itself)."""
+    import sys
+
+    missing = [key for key in ("recipe", "game", "checkpoint") if not spec.get(key)]
+    if missing:
+        raise ValueError(f"dataset.collect needs {', '.join(missing)} (it has {sorted(spec)})")
+    return [
+        sys.executable, "-m", "gendgrl.collect", f"recipe={spec['recipe']}", f"env.game={spec['game']}",
+        f"checkpoint='{spec['checkpoint']}'", f"out_dir='{raw_dir}'", f"store_dir='{store_dir}'",
+        "build_store=false", f"seed={spec.get('seed', 0)}", "progress=false",
+        f"hydra.run.dir='{raw_dir}.collect'",
+        *[str(o) for o in spec.get("overrides") or []],
+    ]  # fmt: skip
+
+
 class _Epochs:
     """Iterable handed to Lightning: reseeds the sampler from the trainer's epoch, so resumed runs see the
     same data order, and optionally cuts a continuing stream into fixed-size epochs.
@@ -107,6 +125,7 @@ class OfflineDataModule(L.LightningDataModule):
         skip_bad: bool = False,
         category: str = "",
         synthetic: dict[str, Any] | None = None,
+        collect: dict[str, Any] | None = None,
     ):
         super().__init__()
         self.name = name
@@ -124,6 +143,8 @@ class OfflineDataModule(L.LightningDataModule):
         self.category = category
         # a dataset generated on first use (random episodes), for smoke runs and tests
         self.synthetic = dict(synthetic) if synthetic else None
+        # a dataset collected on first use by `collect.py` from a behaviour policy (conf/dataset/mini_*.yaml)
+        self.collect = dict(collect) if collect else None
         self.store: store_lib.EpisodeStore | None = None
         self.selection = None
         if batch_kind not in ("transitions", "windows"):
@@ -135,6 +156,15 @@ class OfflineDataModule(L.LightningDataModule):
             return
         if _has_files(self.raw_dir):
             return
+        if self.collect:
+            checkpoint = Path(str(self.collect.get("checkpoint")))
+            if checkpoint.is_file():
+                return
+            raise DatasetNotFoundError(
+                f"dataset {self.name!r} is collected on first use from the behaviour policy {checkpoint}, "
+                "which does not exist; train one (`python -m gendgrl.online.ppo env.game=<game>`) and pass "
+                "dataset.collect.checkpoint=<its final.pt>"
+            )
         looked = [str(self.store_dir)] + ([str(self.raw_dir)] if self.raw_dir else [])
         hint = f"\nTo get it: {self.fetch_hint}" if self.fetch_hint else ""
         raise DatasetNotFoundError(
@@ -157,6 +187,15 @@ class OfflineDataModule(L.LightningDataModule):
                 "dataset.store_dir) to a folder you can write"
             ) from None
         with store_lock(self.store_dir):
+            if self.collect and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
+                import subprocess
+
+                command = collect_command(self.collect, self.raw_dir, self.store_dir)
+                if subprocess.run(command).returncode != 0:
+                    raise store_lib.StoreError(
+                        f"collecting dataset {self.name!r} failed (its log is above); the command was: "
+                        + " ".join(command[2:])
+                    )
             if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
                 from gendgrl.data.synthetic import write_synthetic_episodes
 

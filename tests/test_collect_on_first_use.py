@@ -1,0 +1,56 @@
+"""A Procgen dataset collected on first use (`dataset.collect`): collect.py runs once, under the lock."""
+
+import pytest
+
+from gendgrl.data import store as store_lib
+from gendgrl.data.modules import DatasetNotFoundError, OfflineDataModule
+from gendgrl.quickstart import shipped_checkpoint
+
+
+def datamodule(tmp_path, checkpoint):
+    spec = {
+        "recipe": "expert",
+        "game": "starpilot",
+        "checkpoint": str(checkpoint),
+        "seed": 3,
+        "overrides": ["recipe.num_transitions=200", "recipe.levels.stop=5", "num_envs=4", "threads=1"],
+    }
+    return OfflineDataModule(
+        name="mini",
+        store_dir=str(tmp_path / "stores" / "mini"),
+        raw_dir=str(tmp_path / "raw" / "mini"),
+        batch_size=8,
+        collect=spec,
+    )
+
+
+def test_a_missing_dataset_is_collected_once_from_its_behaviour_policy(tmp_path):
+    dm = datamodule(tmp_path, shipped_checkpoint("starpilot"))
+    dm.check_available()  # nothing there yet, but it can be made
+    dm.setup()
+    stats = dm.statistics()
+    assert stats["num_transitions"] >= 200 and {int(lv) for lv in stats["per_level"]} <= set(range(5))
+    assert store_lib.is_store(tmp_path / "stores" / "mini")
+    made = (tmp_path / "stores" / "mini").stat().st_mtime_ns
+    again = datamodule(tmp_path, shipped_checkpoint("starpilot"))
+    again.setup()  # found: not collected again
+    assert (tmp_path / "stores" / "mini").stat().st_mtime_ns == made
+
+
+def test_a_missing_behaviour_policy_is_said_before_any_work(tmp_path):
+    dm = datamodule(tmp_path, tmp_path / "nope.pt")
+    with pytest.raises(
+        DatasetNotFoundError, match=r"collected on first use from the behaviour policy .*nope.pt"
+    ):
+        dm.check_available()
+    assert not (tmp_path / "raw").exists() and not (tmp_path / "stores").exists()
+
+
+def test_a_failed_collection_names_the_command_and_leaves_no_store(tmp_path):
+    dm = datamodule(tmp_path, shipped_checkpoint("starpilot"))
+    dm.collect["recipe"] = "no_such_recipe"
+    with pytest.raises(
+        store_lib.StoreError, match=r"collecting dataset 'mini' failed .* recipe=no_such_recipe"
+    ):
+        dm.prepare_data()
+    assert not store_lib.is_store(tmp_path / "stores" / "mini")
