@@ -203,3 +203,25 @@ def test_the_default_shop_tag_names_the_generator_version():
 
     env = OmegaConf.load(Path(__file__).resolve().parents[2] / "conf" / "env" / "webshop.yaml")
     assert OmegaConf.to_container(env, resolve=True)["tag"].startswith(f"generated-v{GENERATOR_VERSION}-")
+
+
+def test_a_cached_default_catalogue_from_other_generator_code_is_written_again(tmp_path, monkeypatch):
+    """An edit of the generator within one version must not leave an old catalogue in the cache read as
+    today's (its goals and splits differ: the shop a run names is not the shop it ran on)."""
+    import json
+
+    from gendgrl.envs.webshop import generator
+
+    monkeypatch.setenv("GENDGRL_CACHE", str(tmp_path))
+    path = generator.default_catalogue_dir(300, seed=0)
+    meta = json.loads((path / "generator.json").read_text())
+    assert meta["source"] == generator.source_fingerprint()
+    products = (path / "items_shuffle.json").read_text()
+    (path / "items_shuffle.json").write_text("[]\n")  # what older code wrote, as far as a reader can tell
+    meta["source"] = "0" * 16
+    (path / "generator.json").write_text(json.dumps(meta))
+    assert generator.default_catalogue_dir(300, seed=0) == path
+    assert (path / "items_shuffle.json").read_text() == products  # written again by today's code
+    (path / "items_shuffle.json").write_text("[]\n")
+    generator.default_catalogue_dir(300, seed=0)  # current: read as it is
+    assert (path / "items_shuffle.json").read_text() == "[]\n"

@@ -214,10 +214,16 @@ class WebShopDataModule(L.LightningDataModule):
         made_on = (meta.get("shop") or {}).get("catalogue")
         here = catalogue_fingerprint(shop)
         if made_on is not None and made_on != here:
+            again = (
+                f"; it is generated on first use, so removing {self.store_dir} and {self.raw_file} makes it "
+                "again on this catalogue"
+                if self.generate
+                else ""
+            )
             raise WebShopStoreError(
                 f"the store {self.store_dir} was made on catalogue {made_on}, but env is catalogue {here}: "
                 "its goal indices would be wrong. Give each catalogue its own env.tag (dataset paths use "
-                "it), or pass dataset.train_split=null to train on every episode"
+                f"it), or pass dataset.train_split=null to train on every episode{again}"
             )
         if not self.goal_list_matches(meta):
             store, env = store_goal_list(meta), shop_goal_list(shop)

@@ -620,7 +620,8 @@ def write_catalogue(out_dir: str | Path, num_products: int = FIXTURE_PRODUCTS, s
             f.write("]\n")
         (tmp / ATTRIBUTES_FILE).write_text(json.dumps(attributes, ensure_ascii=False), encoding="utf-8")
         (tmp / HUMAN_INSTRUCTIONS_FILE).write_text(json.dumps(human, ensure_ascii=False), encoding="utf-8")
-        meta = {"generator_version": GENERATOR_VERSION, "num_products": num_products, "seed": seed}
+        meta = {"generator_version": GENERATOR_VERSION, "source": source_fingerprint(),
+                "num_products": num_products, "seed": seed}  # fmt: skip
         (tmp / "generator.json").write_text(json.dumps(meta, indent=2))
         if out_dir.exists():
             shutil.rmtree(out_dir)
@@ -637,11 +638,33 @@ def cache_root() -> Path:
     return (Path(base) if base else Path.home() / ".cache" / "gendgrl") / "webshop"
 
 
+def source_fingerprint() -> str:
+    """Of this file, which alone decides the catalogue: a cached catalogue written by other code (an edit
+    within one GENERATOR_VERSION) is written again instead of being read as today's."""
+    import hashlib
+
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+
+
+def _is_current(path: Path) -> bool:
+    try:
+        meta = json.loads((path / "generator.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return meta.get("source") == source_fingerprint()
+
+
 def default_catalogue_dir(num_products: int = DEFAULT_PRODUCTS, seed: int = 0) -> Path:
-    """The demo catalogue, generated into the cache on first use."""
+    """The demo catalogue, generated into the cache on first use, and again when this file has changed."""
+    from gendgrl.data.locking import store_lock
+
     path = cache_root() / f"generated-v{GENERATOR_VERSION}-n{num_products}-s{seed}"
-    if not (path / "generator.json").is_file():
-        write_catalogue(path, num_products, seed)
+    if _is_current(path):
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with store_lock(path):  # parallel first use: one process writes, the others wait and read it
+        if not _is_current(path):
+            write_catalogue(path, num_products, seed)
     return path
 
 
