@@ -246,7 +246,7 @@ def run(
     mark = time.time()
     many = procgen.LevelSplit("train", 0, max(levels))
     behaviour = load_policy(checkpoint, game, precision=_PPO_PRECISION[precision], seed=seed)
-    for name, policy in (("PPO behaviour policy (online)", behaviour), ("random policy", None)):
+    for name, policy in (("PPO behaviour (online)", behaviour), ("random policy", None)):
         policy = policy or procgen.RandomPolicy(seed)
         on_train = procgen.evaluate(policy, game, many, eval_episodes, num_envs=32, seed=seed)
         on_test = procgen.evaluate(policy, game, TEST_LEVELS, eval_episodes, num_envs=32, seed=seed + 1)
