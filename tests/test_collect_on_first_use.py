@@ -54,3 +54,4 @@ def test_a_failed_collection_names_the_command_and_leaves_no_store(tmp_path):
     ):
         dm.prepare_data()
     assert not store_lib.is_store(tmp_path / "stores" / "mini")
+    assert not (tmp_path / "raw" / "mini").exists() and not (tmp_path / "raw" / ".mini.partial").exists()

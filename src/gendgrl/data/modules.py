@@ -37,10 +37,11 @@ def _synthetic_args(spec: dict[str, Any]) -> dict[str, Any]:
     return args
 
 
-def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path) -> list[str]:
+def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path, log_dir: Path) -> list[str]:
     """The `collect.py` run that makes a dataset on first use (`dataset.collect`): its recipe, game and
-    checkpoint, writing the episodes into `raw_dir`, plus `overrides`. The caller converts them into
-    `store_dir` under the store's lock, which it holds while this runs (so it builds no store itself)."""
+    checkpoint, writing the episodes into `raw_dir` and its log into `log_dir`, plus `overrides`. The caller
+    converts them into `store_dir` under the store's lock, which it holds while this runs (so it builds no
+    store itself)."""
     import sys
 
     missing = [key for key in ("recipe", "game", "checkpoint") if not spec.get(key)]
@@ -50,7 +51,7 @@ def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path) -> lis
         sys.executable, "-m", "gendgrl.collect", f"recipe={spec['recipe']}", f"env.game={spec['game']}",
         f"checkpoint='{spec['checkpoint']}'", f"out_dir='{raw_dir}'", f"store_dir='{store_dir}'",
         "build_store=false", f"seed={spec.get('seed', 0)}", "progress=false",
-        f"hydra.run.dir='{raw_dir}.collect'",
+        f"hydra.run.dir='{log_dir}'",
         *[str(o) for o in spec.get("overrides") or []],
     ]  # fmt: skip
 
@@ -143,7 +144,7 @@ class OfflineDataModule(L.LightningDataModule):
         self.category = category
         # a dataset generated on first use (random episodes), for smoke runs and tests
         self.synthetic = dict(synthetic) if synthetic else None
-        # a dataset collected on first use by `collect.py` from a behaviour policy (conf/dataset/mini_*.yaml)
+        # a dataset collected on first use by `collect.py` from a behaviour policy (e.g. a shipped one)
         self.collect = dict(collect) if collect else None
         self.store: store_lib.EpisodeStore | None = None
         self.selection = None
@@ -188,14 +189,23 @@ class OfflineDataModule(L.LightningDataModule):
             ) from None
         with store_lock(self.store_dir):
             if self.collect and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
+                import shutil
                 import subprocess
 
-                command = collect_command(self.collect, self.raw_dir, self.store_dir)
+                # into a side folder, renamed when complete: a failed or killed collection leaves no
+                # episodes that a later run would take for the whole dataset
+                partial = self.raw_dir.with_name(f".{self.raw_dir.name}.partial")
+                shutil.rmtree(partial, ignore_errors=True)
+                log_dir = self.raw_dir.with_name(f"{self.raw_dir.name}.collect")
+                command = collect_command(self.collect, partial, self.store_dir, log_dir)
                 if subprocess.run(command).returncode != 0:
+                    shutil.rmtree(partial, ignore_errors=True)
                     raise store_lib.StoreError(
                         f"collecting dataset {self.name!r} failed (its log is above); the command was: "
                         + " ".join(command[2:])
                     )
+                self.raw_dir.parent.mkdir(parents=True, exist_ok=True)
+                partial.rename(self.raw_dir)
             if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
                 from gendgrl.data.synthetic import write_synthetic_episodes
 
