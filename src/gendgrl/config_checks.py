@@ -83,7 +83,7 @@ def check_config_values(cfg: DictConfig) -> None:
             f"algo.webshop_module.encoder_layers={layers!r}: must be an integer >= 1 (keep the encoder's "
             "first N layers; MiniLM has 6), or null for all of them"
         )
-    if layers is not None:
+    if layers is not None:  # an integer >= 1: no more than the encoder has
         from gendgrl.models.text import encoder_layer_count
 
         encoder = str(OmegaConf.select(cfg, "algo.webshop_module.encoder", default="minilm"))

@@ -24,6 +24,7 @@ Same (num_products, seed) -> byte-identical files. The constants below set how s
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -638,6 +639,7 @@ def cache_root() -> Path:
     return (Path(base) if base else Path.home() / ".cache" / "gendgrl") / "webshop"
 
 
+@functools.cache
 def source_fingerprint() -> str:
     """Of this file, which alone decides the catalogue: a cached catalogue written by other code (an edit
     within one GENERATOR_VERSION) is written again instead of being read as today's."""
