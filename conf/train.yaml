@@ -25,6 +25,8 @@ defaults:
   - optional protocol_dataset: ${protocol}_${algo_family}
   # what an env changes in other groups, e.g. env_overrides/webshop.yaml (validation rollouts on goals)
   - optional env_overrides: ${env}
+  # a condition of the mini-study (conf/experiment/mini_all.yaml): its dataset and level splits
+  - mini_condition: null
   - sweep: null
   # after sweep, so an experiment can pick a sweep (conf/experiment/hparams_*.yaml)
   - experiment: null

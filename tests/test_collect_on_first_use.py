@@ -31,6 +31,12 @@ def test_a_missing_dataset_is_collected_once_from_its_behaviour_policy(tmp_path)
     stats = dm.statistics()
     assert stats["num_transitions"] >= 200 and {int(lv) for lv in stats["per_level"]} <= set(range(5))
     assert store_lib.is_store(tmp_path / "stores" / "mini")
+    # the collection's manifest lies beside its episodes, under their name (not the side folder's)
+    assert sorted(p.name for p in (tmp_path / "raw").iterdir()) == [
+        "mini",
+        "mini.collect",
+        "mini.collection.json",
+    ]
     made = (tmp_path / "stores" / "mini").stat().st_mtime_ns
     again = datamodule(tmp_path, shipped_checkpoint("starpilot"))
     again.setup()  # found: not collected again

@@ -17,9 +17,12 @@ from gendgrl.report import main as report_main
 from gendgrl.sweep_stores import store_overrides
 
 REPO = Path(__file__).resolve().parents[1]
-# the Procgen experiments (WebShop's are tested with WebShop learning)
+# the paper's Procgen experiments (WebShop's are tested with WebShop learning, the CPU-scale mini-study in
+# test_mini_study.py)
 EXPERIMENTS = sorted(
-    p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml") if not p.stem.startswith("webshop")
+    p.stem
+    for p in (REPO / "conf" / "experiment").glob("*.yaml")
+    if not p.stem.startswith(("webshop", "mini_"))
 )
 
 

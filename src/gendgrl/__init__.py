@@ -19,6 +19,23 @@ __version__ = "0.1.0"
 # Config arithmetic for experiments (e.g. level ranges that follow the number of training levels).
 OmegaConf.register_new_resolver("add", lambda *xs: sum(int(x) for x in xs), replace=True)
 
+
+def shipped_policy(game: str, kind: str = "") -> str:
+    """The behaviour policy shipped for `game` (`gendgrl/assets/ppo_<game>[_<kind>].pt`), as
+    `${shipped_policy:${env.game}}` or `${shipped_policy:${env.game},suboptimal}` in configs; relative to the
+    working directory when inside it, so saved configs name no machine's paths. A missing one is reported by
+    whoever reads it (the dataset lists the shipped policies)."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent / "assets" / f"ppo_{game}{'_' + kind if kind else ''}.pt"
+    try:
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+OmegaConf.register_new_resolver("shipped_policy", shipped_policy, replace=True)
+
 # Third-party notices a user cannot act on (Lightning's litlogger tip and SLURM hint, a deprecation inside
 # Lightning): filtered by their exact message and logger/module, nothing else (gendgrl.quiet).
 quiet.install()

@@ -56,7 +56,8 @@ def shipped_checkpoint(game: str = QUICKSTART_GAME) -> Path:
     """The behaviour policy shipped for `game` (assets/ppo_<game>.pt)."""
     path = ASSETS / f"ppo_{game}.pt"
     if not path.is_file():
-        shipped = ", ".join(sorted(p.stem.removeprefix("ppo_") for p in ASSETS.glob("ppo_*.pt"))) or "none"
+        games = (p.stem.removeprefix("ppo_") for p in ASSETS.glob("ppo_*.pt"))
+        shipped = ", ".join(sorted(g for g in games if "_" not in g)) or "none"  # not ppo_<game>_suboptimal
         raise FileNotFoundError(
             f"no behaviour policy shipped for {game!r} (shipped: {shipped}); pass --checkpoint (train one "
             f"with `python -m gendgrl.online.ppo env.game={game}`)"

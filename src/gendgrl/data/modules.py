@@ -47,13 +47,34 @@ def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path, log_di
     missing = [key for key in ("recipe", "game", "checkpoint") if not spec.get(key)]
     if missing:
         raise ValueError(f"dataset.collect needs {', '.join(missing)} (it has {sorted(spec)})")
+    sources = []
+    if spec.get("sources"):  # the recipe's sources replaced: "final" (the checkpoint) or checkpoint files
+        sources = ["recipe.sources=[" + ",".join(
+            f"{{checkpoint:'{s['checkpoint']}',fraction:{float(s['fraction'])}}}" for s in spec["sources"]
+        ) + "]"]  # fmt: skip
     return [
         sys.executable, "-m", "gendgrl.collect", f"recipe={spec['recipe']}", f"env.game={spec['game']}",
         f"checkpoint='{spec['checkpoint']}'", f"out_dir='{raw_dir}'", f"store_dir='{store_dir}'",
         "build_store=false", f"seed={spec.get('seed', 0)}", "progress=false",
-        f"hydra.run.dir='{log_dir}'",
+        f"hydra.run.dir='{log_dir}'", *sources,
         *[str(o) for o in spec.get("overrides") or []],
     ]  # fmt: skip
+
+
+def collect_checkpoints(spec: dict[str, Any]) -> list[Path]:
+    """The checkpoint files a `dataset.collect` spec reads: its behaviour policy and any source file."""
+    named = [spec.get("checkpoint")] + [s.get("checkpoint") for s in spec.get("sources") or []]
+    return [Path(str(c)) for c in dict.fromkeys(named) if c and str(c) != "final"]
+
+
+def _shipped_note(checkpoint: Path) -> str:
+    from gendgrl import shipped_policy
+
+    assets = Path(shipped_policy("none")).resolve().parent
+    if checkpoint.resolve().parent != assets:
+        return ""
+    shipped = ", ".join(sorted(p.stem for p in assets.glob("ppo_*.pt"))) or "none"
+    return f" (not shipped: the shipped policies are {shipped})"
 
 
 class _Epochs:
@@ -158,14 +179,15 @@ class OfflineDataModule(L.LightningDataModule):
         if _has_files(self.raw_dir):
             return
         if self.collect:
-            checkpoint = Path(str(self.collect.get("checkpoint")))
-            if checkpoint.is_file():
-                return
-            raise DatasetNotFoundError(
-                f"dataset {self.name!r} is collected on first use from the behaviour policy {checkpoint}, "
-                "which does not exist; train one (`python -m gendgrl.online.ppo env.game=<game>`) and pass "
-                "dataset.collect.checkpoint=<its final.pt>"
-            )
+            for checkpoint in collect_checkpoints(self.collect):
+                if not checkpoint.is_file():
+                    raise DatasetNotFoundError(
+                        f"dataset {self.name!r} is collected on first use from the behaviour policy "
+                        f"{checkpoint}, which does not exist{_shipped_note(checkpoint)}; train one "
+                        "(`python -m gendgrl.online.ppo env.game=<game>`) and pass "
+                        "dataset.collect.checkpoint=<its final.pt>"
+                    )
+            return
         looked = [str(self.store_dir)] + ([str(self.raw_dir)] if self.raw_dir else [])
         hint = f"\nTo get it: {self.fetch_hint}" if self.fetch_hint else ""
         raise DatasetNotFoundError(
@@ -204,7 +226,13 @@ class OfflineDataModule(L.LightningDataModule):
                         f"collecting dataset {self.name!r} failed (its log is above); the command was: "
                         + " ".join(command[2:])
                     )
+                from gendgrl.collect import manifest_path
+
                 self.raw_dir.parent.mkdir(parents=True, exist_ok=True)
+                # the manifest first: killed in between, the side folder is collected again and its
+                # manifest written again
+                if manifest_path(partial).is_file():
+                    manifest_path(partial).replace(manifest_path(self.raw_dir))
                 partial.rename(self.raw_dir)
             if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
                 from gendgrl.data.synthetic import write_synthetic_episodes

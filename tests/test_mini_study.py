@@ -1,0 +1,168 @@
+"""The paper's findings at CPU scale (conf/experiment/mini_all.yaml): the study's grid, its three data
+conditions, their per-epoch target-network rule, and a cell trained end to end from the data it collects."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import OmegaConf
+from tiny_runs import CONF_DIR
+
+from gendgrl import shipped_policy
+from gendgrl.data.modules import DatasetNotFoundError
+from gendgrl.sweep_stores import store_overrides
+from gendgrl.train import train
+
+ALGOS = ["bc", "bct", "dt", "bcq", "cql", "iql"]
+
+
+def _compose(*overrides: str, hydra: bool = False):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose("train", overrides=["paths.output_dir=unused", *overrides], return_hydra_config=hydra)
+
+
+def _settings(*overrides: str) -> dict:
+    return OmegaConf.to_container(_compose("experiment=mini_all", *overrides), resolve=True)
+
+
+def _jobs(experiment: str) -> list[list[str]]:
+    cfg = _compose(f"experiment={experiment}", hydra=True)
+    params = [f"{k}={v}" for k, v in cfg.hydra.sweeper.params.items()]
+    (jobs,) = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(params), None)
+    return jobs
+
+
+def test_the_study_is_every_algorithm_in_every_condition_with_three_seeds():
+    jobs = _jobs("mini_all")
+    cells = {tuple(sorted(job)) for job in jobs}
+    assert len(jobs) == len(cells) == 3 * len(ALGOS) * 3
+    for condition in ("levels200", "levels10", "level40_mixed"):
+        for algo in ALGOS:
+            seeds = [j for j in jobs if f"mini_condition={condition}" in j and f"algo={algo}" in j]
+            assert sorted(s for j in seeds for s in j if s.startswith("seed=")) == [
+                "seed=0",
+                "seed=1",
+                "seed=2",
+            ]
+    # the parts are slices of the same grid
+    assert {tuple(j) for j in _jobs("mini_expert")} == {
+        tuple(j) for j in jobs if "mini_condition=levels200" in j
+    }
+    assert (
+        len(_jobs("mini_levels")) == 2 * len(ALGOS) * 3 and len(_jobs("mini_single_level")) == len(ALGOS) * 3
+    )
+    # one store per condition, collected once before the jobs start
+    cfg = _compose("experiment=mini_all", hydra=True)
+    cfg.hydra.overrides.task = ["experiment=mini_all"]
+    assert len(store_overrides(cfg)) == 3
+
+
+def test_a_part_trains_exactly_what_the_whole_study_trains():
+    for part, condition in (("mini_expert", "levels200"), ("mini_single_level", "level40_mixed")):
+        alone = OmegaConf.to_container(
+            _compose(f"experiment={part}", f"mini_condition={condition}", "algo=cql"), resolve=True
+        )
+        assert alone == _settings(f"mini_condition={condition}", "algo=cql")
+
+
+def test_the_few_level_condition_differs_from_the_many_level_one_only_in_its_training_levels():
+    many, few = _settings("mini_condition=levels200"), _settings("mini_condition=levels10")
+    assert few["env"]["splits"]["train"] == {"name": "train", "start": 0, "stop": 10}
+    assert (
+        few["env"]["splits"]["val"]
+        == many["env"]["splits"]["val"]
+        == {"name": "val", "start": 200, "stop": 250}
+    )
+    assert few["env"]["splits"]["test"] == many["env"]["splits"]["test"]
+    assert few["dataset"]["collect"]["overrides"] == [
+        "recipe.levels.stop=10", "recipe.num_transitions=10000", "num_envs=32"
+    ]  # fmt: skip
+    assert many["dataset"]["collect"]["overrides"][1:] == few["dataset"]["collect"]["overrides"][1:]
+    assert few["dataset"]["store_dir"] != many["dataset"]["store_dir"]
+    assert (few["report"]["x"], many["report"]["x"]) == (10, 200)
+    assert many["algo"]["epochs"] == few["algo"]["epochs"] == 3
+
+
+def test_the_single_level_condition_trains_validates_and_tests_on_level_40_from_two_policies():
+    single = _settings("mini_condition=level40_mixed", "algo=iql")
+    level40 = {"start": 40, "stop": 41}
+    assert all(
+        {k: v for k, v in split.items() if k in level40} == level40
+        for split in single["env"]["splits"].values()
+    )
+    assert single["dataset"]["selection"]["levels"] == [40]
+    sources = single["dataset"]["collect"]["sources"]
+    assert [s["checkpoint"] for s in sources] == ["final", shipped_policy("starpilot", "suboptimal")]
+    assert [s["fraction"] for s in sources] == [0.5, 0.5]
+    # IQL uses Polyak averaging on a single level, as in the paper, with tau scaled to the epoch
+    assert single["algo"]["module"]["target_update"] == "polyak"
+    assert single["algo"]["module"]["tau"] == pytest.approx(1 - (1 - 0.005) ** 10, abs=1e-4)
+
+
+@pytest.mark.parametrize(
+    "algo, condition, period",
+    [
+        ("cql", "levels200", 10),
+        ("bcq", "levels10", 10),
+        ("iql", "levels200", 1),
+        ("cql", "level40_mixed", 100),
+    ],
+)
+def test_target_networks_are_copied_as_often_per_epoch_as_in_the_paper(algo, condition, period):
+    module = _settings(f"mini_condition={condition}", f"algo={algo}")["algo"]["module"]
+    assert module["target_update"] == "hard" and module["target_update_freq"] == period
+    paper = _compose(f"algo={algo}").algo.module.target_update_freq
+    transitions, batch = 10_000, _settings(f"algo={algo}")["algo"]["batch_size"]
+    paper_transitions = 100_000 if condition == "level40_mixed" else 1_000_000
+    # copies per epoch: the paper's (its dataset / batch / period) and ours agree within rounding
+    assert transitions / batch / period == pytest.approx(paper_transitions / batch / paper, rel=0.05)
+
+
+def test_a_missing_suboptimal_policy_is_named_with_the_shipped_ones_before_any_work(tmp_path):
+    cfg = _compose(
+        "experiment=mini_all", "mini_condition=level40_mixed", "env.game=maze", f"paths.data_dir={tmp_path}"
+    )
+    from hydra.utils import instantiate
+
+    datamodule = instantiate(cfg.dataset, _convert_="all")
+    with pytest.raises(
+        DatasetNotFoundError, match=r"ppo_maze.pt, which does not exist \(not shipped: the shipped"
+    ):
+        datamodule.check_available()
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_a_single_level_cell_collects_its_mixed_data_and_trains(tmp_path):
+    cfg = _compose(
+        "experiment=mini_all",
+        "mini_condition=level40_mixed",
+        "algo=cql",
+        f"paths.data_dir={tmp_path / 'data'}",
+        f"paths.output_dir={tmp_path / 'run'}",
+        'dataset.collect.overrides=["recipe.num_transitions=300","num_envs=4","threads=1"]',
+        "env.max_episode_steps=30",
+        "callbacks.online_evaluation.episodes=2",
+        "callbacks.online_evaluation.num_envs=2",
+        "final_eval.episodes=2",
+        "final_eval.num_envs=2",
+        "algo.epochs=1",
+        "dataset.steps_per_epoch=2",
+        "algo.batch_size=16",
+        "logger=none",
+        "~callbacks.progress_bar",
+        "trainer.enable_progress_bar=false",
+    )
+    results = train(cfg)
+    assert set(results["splits"]) == {"train", "test"}
+    manifest = json.loads(
+        (tmp_path / "data/procgen/mini_mixed_level40_n10000/starpilot.collection.json").read_text()
+    )
+    assert [s["selector"] for s in manifest["sources"]] == ["final", "file"]
+    assert manifest["sources"][1]["path"].endswith("ppo_starpilot_suboptimal.pt")
+    assert manifest["levels"]["start"] == 40 and manifest["levels"]["stop"] == 41
+    assert manifest["transitions"] >= 300
