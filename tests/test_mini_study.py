@@ -166,3 +166,56 @@ def test_a_single_level_cell_collects_its_mixed_data_and_trains(tmp_path):
     assert manifest["sources"][1]["path"].endswith("ppo_starpilot_suboptimal.pt")
     assert manifest["levels"]["start"] == 40 and manifest["levels"]["stop"] == 41
     assert manifest["transitions"] >= 300
+
+
+def _report(**cells) -> dict:
+    """A report whose every (dataset, algo, split) IQM is 0.5 [0.4, 0.6], except `cells`:
+    `<condition>_<algo>_<split>=(iqm, low, high)`."""
+    from gendgrl.report import findings as f
+
+    rows = []
+    for condition, dataset in (("many", f.MANY), ("few", f.FEW), ("single", f.SINGLE)):
+        for algo in f.ALGOS:
+            for split in ("train", "test", "gap"):
+                iqm, low, high = cells.get(f"{condition}_{algo}_{split}", (0.5, 0.4, 0.6))
+                row = {"dataset": dataset, "algo": algo, "split": split, "iqm": iqm, "iqm_ci": [low, high]}
+                rows.append(row)
+    return {"aggregate": rows}
+
+
+def test_findings_follow_the_rules_fixed_before_the_results():
+    from gendgrl.report.findings import findings
+
+    result = findings(_report())  # every interval overlaps every other, and every gap lies above 0
+    assert {k: v["verdict"] for k, v in result.items()} == {
+        "F1": "inconclusive", "F2": "inconclusive", "F3": "inconclusive", "F4": "reproduced"
+    }  # fmt: skip
+    below = {f"many_{a}_test": (0.1, 0.05, 0.2) for a in ("bcq", "cql", "iql")}
+    assert findings(_report(**below))["F1"]["verdict"] == "reproduced"
+    # one offline RL method clearly above BC is enough to say "not reproduced"
+    reversed_ = {**below, "many_iql_test": (0.9, 0.8, 0.95)}
+    assert findings(_report(**reversed_))["F1"]["verdict"] == "not reproduced"
+    # F2 needs BC's test return higher and its gap lower with 200 levels, both apart
+    f2 = {"few_bc_test": (0.2, 0.1, 0.3), "few_bc_gap": (0.9, 0.8, 0.95)}
+    assert findings(_report(**f2))["F2"]["verdict"] == "reproduced"
+    assert findings(_report(few_bc_test=(0.2, 0.1, 0.3)))["F2"]["verdict"] == "inconclusive"
+    # F4: a gap whose interval holds 0 makes it inconclusive; one below 0, not reproduced
+    assert findings(_report(many_dt_gap=(0.0, -0.1, 0.1)))["F4"]["verdict"] == "inconclusive"
+    assert findings(_report(many_dt_gap=(-0.2, -0.3, -0.1)))["F4"]["verdict"] == "not reproduced"
+    f3 = findings(_report(single_cql_test=(0.9, 0.8, 0.95), single_iql_test=(0.1, 0.0, 0.2)))["F3"]
+    assert [c["verdict"] for c in f3["comparisons"]] == ["reproduced", "not reproduced"]
+
+
+def test_findings_of_an_unfinished_study_say_what_is_missing(tmp_path):
+    from gendgrl.report.findings import main
+
+    report = _report()
+    report["aggregate"] = [r for r in report["aggregate"] if r["algo"] != "iql"]
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    with pytest.raises(
+        SystemExit, match=r"no test row for iql on procgen_mini_levels200: run the whole study"
+    ):
+        main([str(tmp_path)])
+    assert not (tmp_path / "findings.md").exists()
+    with pytest.raises(SystemExit, match=r"report.json does not exist: run `gendgrl-report"):
+        main([str(tmp_path / "nowhere")])

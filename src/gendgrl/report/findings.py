@@ -1,0 +1,156 @@
+"""Verdicts on the paper's four findings from a mini-study report (docs/results/mini/README.md), by the rules
+fixed there before any result: two settings' intervals apart decide, overlapping ones are inconclusive.
+
+    gendgrl-report multirun/mini --out docs/results/mini
+    python -m gendgrl.report.findings docs/results/mini      # writes findings.md and findings.json there
+
+It reads the report's aggregate rows (min-max normalized IQM with its interval, per dataset, algorithm and
+split, `gap` = train - test) and nothing else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from gendgrl.utils import atomic_write_bytes, atomic_write_json
+
+MANY, FEW, SINGLE = "procgen_mini_levels200", "procgen_mini_levels10", "procgen_mini_level40_mixed"
+IMITATION, OFFLINE_RL = ("bc", "bct", "dt"), ("bcq", "cql", "iql")
+ALGOS = IMITATION + OFFLINE_RL
+PAPER = {
+    "F1": "BC and the sequence models generalize better to test levels than BCQ, CQL and IQL (1M expert)",
+    "F2": "at a fixed number of transitions, more training levels raise test return and shrink the gap",
+    "F3": "on a single level with mixed data, offline RL (CQL, IQL) matches or beats BC",
+    "F4": "with expert data from 200 levels, train return is above test return for every method",
+}
+
+
+class FindingsError(ValueError):
+    """The report lacks what a verdict needs."""
+
+
+def order(first: list[float], second: list[float]) -> str:
+    """`above` if interval `first` lies entirely above `second`, `below` if entirely below, else `overlap`."""
+    if first[0] > second[1]:
+        return "above"
+    if first[1] < second[0]:
+        return "below"
+    return "overlap"
+
+
+def _verdict(relation: str, wanted: str) -> str:
+    if relation == "overlap":
+        return "inconclusive"
+    return "reproduced" if relation == wanted else "not reproduced"
+
+
+def _combine(verdicts: list[str]) -> str:
+    """All reproduced: reproduced; any not reproduced: not reproduced; else inconclusive."""
+    if "not reproduced" in verdicts:
+        return "not reproduced"
+    return "reproduced" if verdicts and all(v == "reproduced" for v in verdicts) else "inconclusive"
+
+
+def _cell(rows: dict, dataset: str, algo: str, split: str) -> dict[str, Any]:
+    try:
+        return rows[(dataset, algo, split)]
+    except KeyError:
+        raise FindingsError(
+            f"the report has no {split} row for {algo} on {dataset}: run the whole study "
+            "(python train.py -m experiment=mini_all hydra/launcher=local) and report it again"
+        ) from None
+
+
+def _text(row: dict[str, Any]) -> str:
+    low, high = row["iqm_ci"]
+    return f"{row['iqm']:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def _compare(label: str, a: dict, b: dict | None, wanted: str) -> dict[str, str]:
+    """One comparison: `a`'s interval against `b`'s (against 0 when `b` is None)."""
+    other = b["iqm_ci"] if b else [0.0, 0.0]
+    measured = f"{_text(a)} vs {_text(b)}" if b else _text(a)
+    return {"compare": label, "measured": measured, "verdict": _verdict(order(a["iqm_ci"], other), wanted)}
+
+
+def findings(report: dict[str, Any]) -> dict[str, Any]:
+    """The four findings' comparisons and verdicts from a report's `aggregate` rows."""
+    rows = {
+        (r["dataset"], r["algo"], r["split"]): r for r in report.get("aggregate", []) if not r.get("variant")
+    }
+
+    def cell(dataset: str, algo: str, split: str) -> dict[str, Any]:
+        return _cell(rows, dataset, algo, split)
+
+    f1 = [
+        _compare(f"{a} vs {b}", cell(MANY, a, "test"), cell(MANY, b, "test"), "above")
+        for a in IMITATION
+        for b in OFFLINE_RL
+    ]
+    f2 = [
+        _compare(f"{algo} {what}: 200 vs 10 levels", cell(MANY, algo, split), cell(FEW, algo, split), wanted)
+        for algo in ALGOS
+        for split, wanted, what in (("test", "above", "test IQM"), ("gap", "below", "gap"))
+    ]
+    f3 = [
+        _compare(f"{a} vs bc", cell(SINGLE, a, "test"), cell(SINGLE, "bc", "test"), "above")
+        for a in ("cql", "iql")
+    ]
+    f4 = [_compare(f"{algo} gap", cell(MANY, algo, "gap"), None, "above") for algo in ALGOS]
+
+    def verdicts(comparisons: list[dict], prefix: str = "") -> str:
+        return _combine([c["verdict"] for c in comparisons if c["compare"].startswith(prefix)])
+
+    out = {
+        "F1": {"what": "test IQM on levels200", "comparisons": f1, "verdict": verdicts(f1, "bc vs")},
+        "F2": {"what": "levels200 against levels10, BC's test IQM and gap", "comparisons": f2,
+               "verdict": verdicts(f2, "bc ")},
+        "F3": {"what": "return on level 40", "comparisons": f3, "verdict": verdicts(f3)},
+        "F4": {"what": "normalized gap (train - test) on levels200", "comparisons": f4,
+               "verdict": verdicts(f4)},
+    }  # fmt: skip
+    for key, finding in out.items():
+        finding["paper"] = PAPER[key]
+    return out
+
+
+def markdown(result: dict[str, Any]) -> str:
+    lines = [
+        "# Findings (generated by `python -m gendgrl.report.findings`)",
+        "",
+        "Min-max normalized IQM over seeds with its 95% interval; the rules are in README.md.",
+        "",
+        "| finding | the paper | measured | verdict |",
+        "|---|---|---|---|",
+    ]
+    for key, f in result.items():
+        lines.append(f"| {key} | {f['paper']} | {f['what']} (below) | **{f['verdict']}** |")
+    for key, f in result.items():
+        lines += ["", f"## {key}: {f['verdict']}", "", "| comparison | measured | verdict |", "|---|---|---|"]
+        lines += [f"| {c['compare']} | {c['measured']} | {c['verdict']} |" for c in f["comparisons"]]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m gendgrl.report.findings", description=__doc__)
+    parser.add_argument("folder", help="a gendgrl-report output folder (its report.json)")
+    args = parser.parse_args(argv)
+    path = Path(args.folder) / "report.json"
+    if not path.is_file():
+        raise SystemExit(
+            f"{path} does not exist: run `gendgrl-report <sweep folder> --out {args.folder}` first"
+        )
+    try:
+        result = findings(json.loads(path.read_text()))
+    except FindingsError as exc:
+        raise SystemExit(str(exc)) from None
+    atomic_write_json(Path(args.folder) / "findings.json", result)
+    atomic_write_bytes(Path(args.folder) / "findings.md", markdown(result).encode())
+    print(markdown(result))
+
+
+if __name__ == "__main__":
+    main()
