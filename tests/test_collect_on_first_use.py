@@ -35,6 +35,7 @@ def test_a_missing_dataset_is_collected_once_from_its_behaviour_policy(tmp_path)
     assert sorted(p.name for p in (tmp_path / "raw").iterdir()) == [
         "mini",
         "mini.collect",
+        "mini.collect_spec.json",
         "mini.collection.json",
     ]
     made = (tmp_path / "stores" / "mini").stat().st_mtime_ns
@@ -61,3 +62,19 @@ def test_a_failed_collection_names_the_command_and_leaves_no_store(tmp_path):
         dm.prepare_data()
     assert not store_lib.is_store(tmp_path / "stores" / "mini")
     assert not (tmp_path / "raw" / "mini").exists() and not (tmp_path / "raw" / ".mini.partial").exists()
+
+
+def test_a_dataset_collected_with_other_settings_is_not_reused(tmp_path):
+    datamodule(tmp_path, shipped_checkpoint("starpilot")).setup()
+    made = (tmp_path / "stores" / "mini").stat().st_mtime_ns
+    bigger = datamodule(tmp_path, shipped_checkpoint("starpilot"))
+    bigger.collect["overrides"] = ["recipe.num_transitions=400", "recipe.levels.stop=5", "num_envs=4"]
+    with pytest.raises(
+        store_lib.StoreError, match=r"collected with other dataset.collect settings .*overrides"
+    ):
+        bigger.setup()
+    other_policy = datamodule(tmp_path, shipped_checkpoint("coinrun"))
+    other_policy.collect["game"] = "starpilot"
+    with pytest.raises(store_lib.StoreError, match=r"differ in: checkpoints\); delete both folders"):
+        other_policy.check_available()
+    assert (tmp_path / "stores" / "mini").stat().st_mtime_ns == made  # nothing removed or rebuilt

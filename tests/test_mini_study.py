@@ -69,6 +69,19 @@ def test_a_part_trains_exactly_what_the_whole_study_trains():
         assert alone == _settings(f"mini_condition={condition}", "algo=cql")
 
 
+def test_the_study_its_parts_and_a_rerun_share_run_folders_and_other_settings_get_their_own():
+    def folder(*overrides: str) -> str:
+        return OmegaConf.select(_compose(*overrides, hydra=True), "hydra.sweep.subdir")
+
+    cell = ["mini_condition=levels10", "algo=cql", "seed=1", "ckpt_path=last"]
+    assert folder("experiment=mini_all", *cell) == "starpilot/procgen_mini_levels10/cql/seed1"
+    assert folder("experiment=mini_levels", *cell) == folder("experiment=mini_all", *cell[:3])
+    assert folder("experiment=mini_all", *cell, "algo.module.alpha=8") == (
+        "starpilot/procgen_mini_levels10/cql/algo.module.alpha=8/seed1"
+    )
+    assert _compose("experiment=mini_single_level", hydra=True).hydra.sweep.dir == "multirun/mini"
+
+
 def test_the_few_level_condition_differs_from_the_many_level_one_only_in_its_training_levels():
     many, few = _settings("mini_condition=levels200"), _settings("mini_condition=levels10")
     assert few["env"]["splits"]["train"] == {"name": "train", "start": 0, "stop": 10}
@@ -79,7 +92,7 @@ def test_the_few_level_condition_differs_from_the_many_level_one_only_in_its_tra
     )
     assert few["env"]["splits"]["test"] == many["env"]["splits"]["test"]
     assert few["dataset"]["collect"]["overrides"] == [
-        "recipe.levels.stop=10", "recipe.num_transitions=10000", "num_envs=32"
+        "recipe.levels.stop=10", "recipe.num_transitions=10000", "num_envs=16"
     ]  # fmt: skip
     assert many["dataset"]["collect"]["overrides"][1:] == few["dataset"]["collect"]["overrides"][1:]
     assert few["dataset"]["store_dir"] != many["dataset"]["store_dir"]
@@ -122,16 +135,22 @@ def test_target_networks_are_copied_as_often_per_epoch_as_in_the_paper(algo, con
     assert transitions / batch / period == pytest.approx(paper_transitions / batch / paper, rel=0.05)
 
 
-def test_a_missing_suboptimal_policy_is_named_with_the_shipped_ones_before_any_work(tmp_path):
-    cfg = _compose(
-        "experiment=mini_all", "mini_condition=level40_mixed", "env.game=maze", f"paths.data_dir={tmp_path}"
-    )
+@pytest.mark.parametrize(
+    "game, missing",
+    [("maze", r"ppo_maze.pt \(checkpoint\), which does not exist"),
+     ("coinrun", r"ppo_coinrun_suboptimal.pt \(sources\[1\]\), which does not exist")],
+)  # fmt: skip
+def test_a_missing_policy_is_named_with_the_shipped_ones_before_any_work(tmp_path, game, missing):
     from hydra.utils import instantiate
 
+    cfg = _compose(
+        "experiment=mini_all",
+        "mini_condition=level40_mixed",
+        f"env.game={game}",
+        f"paths.data_dir={tmp_path}",
+    )
     datamodule = instantiate(cfg.dataset, _convert_="all")
-    with pytest.raises(
-        DatasetNotFoundError, match=r"ppo_maze.pt, which does not exist \(not shipped: the shipped"
-    ):
+    with pytest.raises(DatasetNotFoundError, match=missing + r" \(not shipped: the shipped policy files are"):
         datamodule.check_available()
     assert not any(tmp_path.iterdir())
 
@@ -178,7 +197,8 @@ def _report(**cells) -> dict:
         for algo in f.ALGOS:
             for split in ("train", "test", "gap"):
                 iqm, low, high = cells.get(f"{condition}_{algo}_{split}", (0.5, 0.4, 0.6))
-                row = {"dataset": dataset, "algo": algo, "split": split, "iqm": iqm, "iqm_ci": [low, high]}
+                row = {"experiment": "mini", "dataset": dataset, "algo": algo, "split": split, "iqm": iqm,
+                       "iqm_ci": [low, high], "interval": "ci95"}  # fmt: skip
                 rows.append(row)
     return {"aggregate": rows}
 
@@ -219,3 +239,16 @@ def test_findings_of_an_unfinished_study_say_what_is_missing(tmp_path):
     assert not (tmp_path / "findings.md").exists()
     with pytest.raises(SystemExit, match=r"report.json does not exist: run `gendgrl-report"):
         main([str(tmp_path / "nowhere")])
+    for broken, message in (
+        ({"complete": False}, "incomplete study"),
+        ({"aggregate": [{**r, "interval": "iqr"} for r in _report()["aggregate"]]}, "intervals are 'iqr'"),
+        ({"aggregate": _report()["aggregate"] * 2}, "two train rows for bc"),
+    ):
+        (tmp_path / "report.json").write_text(json.dumps({**_report(), **broken}))
+        with pytest.raises(SystemExit, match=message):
+            main([str(tmp_path)])
+    # rows of another experiment on the same datasets are not the study's
+    other = [{**r, "experiment": "ablation", "iqm_ci": [9.0, 9.5]} for r in _report()["aggregate"]]
+    (tmp_path / "report.json").write_text(json.dumps({"aggregate": _report()["aggregate"] + other}))
+    main([str(tmp_path)])
+    assert json.loads((tmp_path / "findings.json").read_text())["F1"]["verdict"] == "inconclusive"

@@ -11,6 +11,6 @@ collect:
   sources:
     - {checkpoint: final, fraction: 0.5}
     - {checkpoint: "${shipped_policy:${env.game},suboptimal}", fraction: 0.5}
-  overrides: [recipe.num_transitions=10000, num_envs=32]
+  overrides: [recipe.num_transitions=10000, num_envs=16]
 selection:
   levels: [40]

@@ -6,4 +6,4 @@ defaults:
 name: procgen_mini_levels10
 category: mini_expert_levels10_n10000
 collect:
-  overrides: [recipe.levels.stop=10, recipe.num_transitions=10000, num_envs=32]
+  overrides: [recipe.levels.stop=10, recipe.num_transitions=10000, num_envs=16]

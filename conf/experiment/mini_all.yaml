@@ -4,7 +4,8 @@
 #   python train.py -m experiment=mini_all hydra/launcher=local     # the study; run it again to resume it
 #   gendgrl-report multirun/mini --out docs/results/mini
 #   python train.py experiment=mini_all mini_condition=levels10 algo=cql seed=1   # one cell
-# Parts: experiment=mini_expert (F1, F4), mini_levels (F2), mini_single_level (F3), each in its own folder.
+# Parts: experiment=mini_expert (F1, F4), mini_levels (F2), mini_single_level (F3): the same runs, in the
+# same folders (a part already run is not run again by mini_all).
 #
 # Conditions (conf/mini_condition/, datasets collected on first use from src/gendgrl/assets/):
 #   levels200      10,000 expert transitions from training levels [0, 200)   F1, F4, F2
@@ -12,7 +13,8 @@
 #   level40_mixed  10,000 transitions on level 40, half expert, half suboptimal F3
 # Fixed before any result, to fit the CPU (the paper's values otherwise: networks, batch sizes, learning
 # rates, CQL alpha, BCQ threshold, IQL expectile and temperature, the sequence models' context lengths):
-# - 10,000 transitions per dataset (the paper: 1M, and 100k on a single level);
+# - 10,000 transitions per run (the paper: 1M, and 100k on a single level), drawn under the seed from the
+#   collected episodes (at least 10,000: collection lets the running episodes end);
 # - 3 epochs for every algorithm (the paper: up to 100-1000, with early stopping); the best of the 3 by
 #   validation return is evaluated (early stopping's patience of 10 never triggers);
 # - target networks copied as often per epoch as in the paper (conf/algo_dataset/*_procgen_mini_*.yaml);
@@ -39,6 +41,8 @@ report:
 hydra:
   sweep:
     dir: multirun/mini
+    # no job number: the parts (mini_expert, ...) and a rerun of any of them find the same run folders
+    subdir: ${env.game}/${dataset.name}/${algo.name}${oc.select:protocol.dir_suffix,""}${gendgrl_overrides:${hydra.overrides.task},${hydra.sweeper.params},study}/seed${seed}
   sweeper:
     params:
       mini_condition: levels200,levels10,level40_mixed

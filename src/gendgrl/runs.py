@@ -97,11 +97,18 @@ def overrides_dirname(overrides: list[str], only_keys: list[str] | None = None) 
 
 
 def _overrides_resolver(overrides: Any, sweep_params: Any = None, mode: str = "run") -> str:
-    """`${gendgrl_overrides:${hydra.overrides.task},${hydra.sweeper.params},run|sweep}` in conf/hydra."""
+    """`${gendgrl_overrides:${hydra.overrides.task},${hydra.sweeper.params},run|sweep|study}` in conf/hydra.
+
+    `study` (conf/experiment/mini_all.yaml): every override except the experiment and the keys it sweeps,
+    whose values the rest of the folder's path names; so a part of the study, or the same command run again,
+    finds the same folders, and any other override makes its own."""
     overrides = list(overrides or [])
+    keys = [str(k) for k in (sweep_params or {})]
     if mode == "sweep":  # a multirun's folder is its command: its jobs are told apart by the swept keys
-        keys = [str(k) for k in (sweep_params or {})]
         return overrides_dirname(overrides, only_keys=keys)
+    if mode == "study":
+        named = {"experiment", *keys}
+        return overrides_dirname([o for o in overrides if _override_key(str(o)) not in named])
     return overrides_dirname(overrides)
 
 

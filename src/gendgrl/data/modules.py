@@ -8,6 +8,7 @@ A raw folder of episode files is converted to a store on first use; afterwards o
 from __future__ import annotations
 
 import itertools
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from gendgrl.data.convert import convert_episodes
 from gendgrl.data.locking import store_lock
 from gendgrl.data.sampler import TransitionSampler
 from gendgrl.data.transfer import move_batch
+from gendgrl.utils import atomic_write_json
 
 
 class DatasetNotFoundError(FileNotFoundError):
@@ -49,22 +51,65 @@ def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path, log_di
         raise ValueError(f"dataset.collect needs {', '.join(missing)} (it has {sorted(spec)})")
     sources = []
     if spec.get("sources"):  # the recipe's sources replaced: "final" (the checkpoint) or checkpoint files
-        sources = ["recipe.sources=[" + ",".join(
-            f"{{checkpoint:'{s['checkpoint']}',fraction:{float(s['fraction'])}}}" for s in spec["sources"]
-        ) + "]"]  # fmt: skip
+        items = [f"{{checkpoint:{_quoted(s['checkpoint'])},fraction:{float(s['fraction'])}}}"
+                 for s in spec["sources"]]  # fmt: skip
+        sources = [f"recipe.sources=[{','.join(items)}]"]
     return [
         sys.executable, "-m", "gendgrl.collect", f"recipe={spec['recipe']}", f"env.game={spec['game']}",
-        f"checkpoint='{spec['checkpoint']}'", f"out_dir='{raw_dir}'", f"store_dir='{store_dir}'",
-        "build_store=false", f"seed={spec.get('seed', 0)}", "progress=false",
-        f"hydra.run.dir='{log_dir}'", *sources,
+        f"checkpoint={_quoted(spec['checkpoint'])}", f"out_dir={_quoted(raw_dir)}",
+        f"store_dir={_quoted(store_dir)}", "build_store=false", f"seed={spec.get('seed', 0)}",
+        "progress=false", f"hydra.run.dir={_quoted(log_dir)}", *sources,
         *[str(o) for o in spec.get("overrides") or []],
     ]  # fmt: skip
 
 
-def collect_checkpoints(spec: dict[str, Any]) -> list[Path]:
-    """The checkpoint files a `dataset.collect` spec reads: its behaviour policy and any source file."""
-    named = [spec.get("checkpoint")] + [s.get("checkpoint") for s in spec.get("sources") or []]
-    return [Path(str(c)) for c in dict.fromkeys(named) if c and str(c) != "final"]
+def _quoted(value: Any) -> str:
+    """A path as a quoted Hydra override value; one Hydra would misread is refused, naming it."""
+    text = str(value)
+    if "'" in text or "${" in text or text.endswith("\\"):
+        raise ValueError(
+            f"the path {text!r} cannot be passed to collect.py (it holds a ' or ${{, or ends with a "
+            "backslash): move it, or set paths.data_dir to a plainer folder"
+        )
+    return f"'{text}'"
+
+
+def collect_checkpoints(spec: dict[str, Any]) -> list[tuple[Path, str]]:
+    """The checkpoint files a `dataset.collect` spec reads, each with where it is named: its behaviour
+    policy (`checkpoint`) and any source file (`sources[i]`)."""
+    named = {str(spec.get("checkpoint")): "checkpoint"}
+    for i, source in enumerate(spec.get("sources") or []):
+        if str(source.get("checkpoint")) != "final":  # "final" is the behaviour policy
+            named.setdefault(str(source.get("checkpoint")), f"sources[{i}]")
+    return [(Path(path), role) for path, role in named.items() if path not in ("", "None")]
+
+
+def collect_fingerprint(spec: dict[str, Any]) -> dict[str, Any]:
+    """What a dataset collected on first use was made from: the spec's recipe, game, seed, sources and
+    overrides, and the content hash of every checkpoint it read (paths differ between machines)."""
+    import hashlib
+
+    return {
+        "recipe": str(spec["recipe"]),
+        "game": str(spec["game"]),
+        "seed": int(spec.get("seed", 0)),
+        "sources": [
+            {
+                "checkpoint": "final" if str(s["checkpoint"]) == "final" else f"sources[{i}]",
+                "fraction": float(s["fraction"]),
+            }
+            for i, s in enumerate(spec.get("sources") or [])
+        ],  # fmt: skip
+        "overrides": [str(o) for o in spec.get("overrides") or []],
+        "checkpoints": {
+            role: hashlib.sha1(path.read_bytes()).hexdigest() if path.is_file() else None
+            for path, role in collect_checkpoints(spec)
+        },
+    }
+
+
+def _fingerprint_path(raw_dir: Path) -> Path:
+    return raw_dir.with_name(f"{raw_dir.name}.collect_spec.json")
 
 
 def _shipped_note(checkpoint: Path) -> str:
@@ -73,8 +118,8 @@ def _shipped_note(checkpoint: Path) -> str:
     assets = Path(shipped_policy("none")).resolve().parent
     if checkpoint.resolve().parent != assets:
         return ""
-    shipped = ", ".join(sorted(p.stem for p in assets.glob("ppo_*.pt"))) or "none"
-    return f" (not shipped: the shipped policies are {shipped})"
+    shipped = ", ".join(sorted(p.name for p in assets.glob("ppo_*.pt"))) or "none"
+    return f" (not shipped: the shipped policy files are {shipped})"
 
 
 class _Epochs:
@@ -174,19 +219,27 @@ class OfflineDataModule(L.LightningDataModule):
 
     # Cheap check for start-up, before anything is loaded.
     def check_available(self) -> None:
+        if self.collect and (store_lib.is_store(self.store_dir) or _has_files(self.raw_dir)):
+            self._check_collected_as_specified()
         if store_lib.is_store(self.store_dir) or self.synthetic:
             return
         if _has_files(self.raw_dir):
             return
         if self.collect:
-            for checkpoint in collect_checkpoints(self.collect):
-                if not checkpoint.is_file():
-                    raise DatasetNotFoundError(
-                        f"dataset {self.name!r} is collected on first use from the behaviour policy "
-                        f"{checkpoint}, which does not exist{_shipped_note(checkpoint)}; train one "
-                        "(`python -m gendgrl.online.ppo env.game=<game>`) and pass "
-                        "dataset.collect.checkpoint=<its final.pt>"
-                    )
+            for checkpoint, role in collect_checkpoints(self.collect):
+                if checkpoint.is_file():
+                    continue
+                fix = (
+                    "and pass dataset.collect.checkpoint=<its final.pt>"
+                    if role == "checkpoint"
+                    else "and name its checkpoints in dataset.collect.sources (e.g. one with about half the "
+                    "final's score: benchmarks/score_policy.py scores them)"
+                )
+                raise DatasetNotFoundError(
+                    f"dataset {self.name!r} is collected on first use from the behaviour policy "
+                    f"{checkpoint} ({role}), which does not exist{_shipped_note(checkpoint)}; train one "
+                    f"(`python -m gendgrl.online.ppo env.game=<game>`) {fix}"
+                )
             return
         looked = [str(self.store_dir)] + ([str(self.raw_dir)] if self.raw_dir else [])
         hint = f"\nTo get it: {self.fetch_hint}" if self.fetch_hint else ""
@@ -195,6 +248,20 @@ class OfflineDataModule(L.LightningDataModule):
             + (f" and no episode files in {looked[1]}" if len(looked) > 1 else "")
             + f". Set paths.data_dir (or $GENDGRL_DATA_DIR) to where your datasets live.{hint}"
         )
+
+    def _check_collected_as_specified(self) -> None:
+        """A dataset collected on first use is reused only if `dataset.collect` still says the same."""
+        path = _fingerprint_path(self.raw_dir)
+        if not path.is_file():  # collected before fingerprints were recorded, or put there by hand
+            return
+        recorded, wanted = json.loads(path.read_text()), collect_fingerprint(self.collect)
+        differ = sorted(k for k in set(recorded) | set(wanted) if recorded.get(k) != wanted.get(k))
+        if differ:
+            raise store_lib.StoreError(
+                f"dataset {self.name!r} in {self.raw_dir} (store {self.store_dir}) was collected with other "
+                f"dataset.collect settings (they differ in: {', '.join(differ)}); delete both folders to "
+                "collect it again, or set paths.data_dir to another folder"
+            )
 
     def prepare_data(self) -> None:
         self.check_available()
@@ -216,23 +283,26 @@ class OfflineDataModule(L.LightningDataModule):
 
                 # into a side folder, renamed when complete: a failed or killed collection leaves no
                 # episodes that a later run would take for the whole dataset
+                from gendgrl.collect import manifest_path
+
                 partial = self.raw_dir.with_name(f".{self.raw_dir.name}.partial")
                 shutil.rmtree(partial, ignore_errors=True)
+                manifest_path(partial).unlink(missing_ok=True)
                 log_dir = self.raw_dir.with_name(f"{self.raw_dir.name}.collect")
                 command = collect_command(self.collect, partial, self.store_dir, log_dir)
                 if subprocess.run(command).returncode != 0:
                     shutil.rmtree(partial, ignore_errors=True)
+                    manifest_path(partial).unlink(missing_ok=True)
                     raise store_lib.StoreError(
                         f"collecting dataset {self.name!r} failed (its log is above); the command was: "
                         + " ".join(command[2:])
                     )
-                from gendgrl.collect import manifest_path
-
                 self.raw_dir.parent.mkdir(parents=True, exist_ok=True)
                 # the manifest first: killed in between, the side folder is collected again and its
                 # manifest written again
                 if manifest_path(partial).is_file():
                     manifest_path(partial).replace(manifest_path(self.raw_dir))
+                atomic_write_json(_fingerprint_path(self.raw_dir), collect_fingerprint(self.collect))
                 partial.rename(self.raw_dir)
             if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
                 from gendgrl.data.synthetic import write_synthetic_episodes

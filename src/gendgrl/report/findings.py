@@ -17,6 +17,7 @@ from typing import Any
 
 from gendgrl.utils import atomic_write_bytes, atomic_write_json
 
+EXPERIMENT = "mini"  # report.experiment of conf/experiment/mini_all.yaml
 MANY, FEW, SINGLE = "procgen_mini_levels200", "procgen_mini_levels10", "procgen_mini_level40_mixed"
 IMITATION, OFFLINE_RL = ("bc", "bct", "dt"), ("bcq", "cql", "iql")
 ALGOS = IMITATION + OFFLINE_RL
@@ -78,9 +79,24 @@ def _compare(label: str, a: dict, b: dict | None, wanted: str) -> dict[str, str]
 
 def findings(report: dict[str, Any]) -> dict[str, Any]:
     """The four findings' comparisons and verdicts from a report's `aggregate` rows."""
-    rows = {
-        (r["dataset"], r["algo"], r["split"]): r for r in report.get("aggregate", []) if not r.get("variant")
-    }
+    if report.get("complete") is False:
+        raise FindingsError(
+            "the report is of an incomplete study (--allow-incomplete): finish it (run the same command "
+            "again, it resumes) and report it again"
+        )
+    rows: dict[tuple[str, str, str], dict[str, Any]] = {}
+    for row in report.get("aggregate", []):
+        if row.get("experiment", EXPERIMENT) != EXPERIMENT or row.get("variant"):
+            continue
+        if row.get("interval", "ci95") != "ci95":
+            raise FindingsError(
+                f"the report's intervals are {row['interval']!r}; the rules use 95% CIs: report it again "
+                "without --interval"
+            )
+        key = (row["dataset"], row["algo"], row["split"])
+        if key in rows:
+            raise FindingsError(f"the report has two {key[2]} rows for {key[1]} on {key[0]}")
+        rows[key] = row
 
     def cell(dataset: str, algo: str, split: str) -> dict[str, Any]:
         return _cell(rows, dataset, algo, split)
