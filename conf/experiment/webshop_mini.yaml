@@ -3,7 +3,7 @@
 # (conf/dataset/webshop_mini.yaml), on the default generated shop, 3 seeds; score and success rate on test
 # goals and train_eval goals. Results: docs/results/webshop_mini/.
 #   python train.py -m experiment=webshop_mini hydra/launcher=local
-#   gendgrl-report multirun/train/<date>
+#   gendgrl-report multirun/train/<date>     # results: docs/results/webshop_mini/ (BC below random, BCQ and CQL 0)
 # Scaled from the paper's WebShop setup (every other value is the paper's table: lr 5e-5, AdamW, linear decay,
 # BCQ threshold 0.5 / target every 100 updates, CQL alpha 7 / target every 1000 updates, tau 0.005):
 # - encoder: the first 2 of MiniLM-L6's 6 pretrained layers (a third of the transformer's cost per token);
