@@ -34,6 +34,8 @@ callbacks:
 final_eval:
   episodes: 50
   splits: [train, test]
+trainer:
+  log_every_n_steps: 10  # an epoch is 20-40 updates (Lightning's default of 50 would log none)
 threads: 1
 ckpt_path: last  # a finished run is kept, an interrupted one resumes from its last.ckpt
 report:
