@@ -1,5 +1,12 @@
 """A Procgen dataset collected on first use (`dataset.collect`): collect.py runs once, under the lock."""
 
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import pytest
 
 from gendgrl.data import store as store_lib
@@ -75,6 +82,62 @@ def test_a_dataset_collected_with_other_settings_is_not_reused(tmp_path):
         bigger.setup()
     other_policy = datamodule(tmp_path, shipped_checkpoint("coinrun"))
     other_policy.collect["game"] = "starpilot"
-    with pytest.raises(store_lib.StoreError, match=r"differ in: checkpoints\); delete both folders"):
+    with pytest.raises(
+        store_lib.StoreError, match=r"differ in: checkpoints; checkpoints: .* now\); delete both"
+    ):
         other_policy.check_available()
+    # how collect.py runs (threads, progress) and the order of the overrides are not what it collects
+    same = datamodule(tmp_path, shipped_checkpoint("starpilot"))
+    same.collect["overrides"] = [
+        "threads=2",
+        "num_envs=4",
+        "recipe.levels.stop=5",
+        "recipe.num_transitions=200",
+    ]
+    same.check_available()
     assert (tmp_path / "stores" / "mini").stat().st_mtime_ns == made  # nothing removed or rebuilt
+
+
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="the collector dies with its parent on Linux"
+)
+def test_a_killed_training_process_takes_its_collector_with_it(tmp_path):
+    script = f"""
+import sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from pathlib import Path
+from test_collect_on_first_use import datamodule
+from gendgrl.quickstart import shipped_checkpoint
+dm = datamodule(Path({str(tmp_path)!r}), shipped_checkpoint("starpilot"))
+dm.collect["overrides"] = ["recipe.num_transitions=200000", "num_envs=2", "threads=1"]
+dm.prepare_data()
+"""
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    child = None
+    for _ in range(600):  # the collector starts within seconds
+        found = subprocess.run(
+            ["pgrep", "-P", str(parent.pid)], capture_output=True, text=True
+        ).stdout.split()
+        if found:
+            child = int(found[0])
+            break
+        time.sleep(0.1)
+    assert child is not None, "the collector did not start"
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    for _ in range(100):
+        if not Path(f"/proc/{child}").exists() or "Z" in Path(f"/proc/{child}/stat").read_text().split()[2]:
+            break
+        time.sleep(0.1)
+    else:
+        os.kill(child, signal.SIGKILL)
+        pytest.fail("the collector outlived the training process that started it")
+
+
+def test_a_checkpoint_path_hydra_would_misread_is_refused_before_any_work(tmp_path):
+    odd = tmp_path / "it's" / "policy.pt"
+    odd.parent.mkdir()
+    odd.write_bytes(shipped_checkpoint("starpilot").read_bytes())
+    with pytest.raises(store_lib.StoreError, match=r"cannot be passed to collect.py .*\(checkpoint\)"):
+        datamodule(tmp_path, odd).check_available()
+    assert not (tmp_path / "raw").exists()

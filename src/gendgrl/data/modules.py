@@ -63,15 +63,42 @@ def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path, log_di
     ]  # fmt: skip
 
 
-def _quoted(value: Any) -> str:
+def _quoted(value: Any, fix: str = "move it, or set paths.data_dir to a plainer folder") -> str:
     """A path as a quoted Hydra override value; one Hydra would misread is refused, naming it."""
     text = str(value)
     if "'" in text or "${" in text or text.endswith("\\"):
-        raise ValueError(
+        raise store_lib.StoreError(
             f"the path {text!r} cannot be passed to collect.py (it holds a ' or ${{, or ends with a "
-            "backslash): move it, or set paths.data_dir to a plainer folder"
+            f"backslash): {fix}"
         )
     return f"'{text}'"
+
+
+# collect.py overrides that change how it runs, not what it collects
+_NOT_DATA_OVERRIDES = ("threads", "progress")
+
+
+def _data_overrides(overrides: Any) -> list[str]:
+    kept = [
+        str(o) for o in overrides or [] if str(o).split("=", 1)[0].lstrip("+~") not in _NOT_DATA_OVERRIDES
+    ]
+    return sorted(kept)
+
+
+def _run_dying_with_parent(command: list[str]) -> int:
+    """Run `command`; on Linux it is killed if this process dies first (a killed training job must not leave
+    a collector writing into a folder the next run removes)."""
+    import subprocess
+    import sys
+
+    def die_with_parent() -> None:  # prctl(PR_SET_PDEATHSIG, SIGKILL)
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+
+    linux = sys.platform.startswith("linux")
+    return subprocess.run(command, preexec_fn=die_with_parent if linux else None).returncode
 
 
 def collect_checkpoints(spec: dict[str, Any]) -> list[tuple[Path, str]]:
@@ -100,7 +127,7 @@ def collect_fingerprint(spec: dict[str, Any]) -> dict[str, Any]:
             }
             for i, s in enumerate(spec.get("sources") or [])
         ],  # fmt: skip
-        "overrides": [str(o) for o in spec.get("overrides") or []],
+        "overrides": _data_overrides(spec.get("overrides")),
         "checkpoints": {
             role: hashlib.sha1(path.read_bytes()).hexdigest() if path.is_file() else None
             for path, role in collect_checkpoints(spec)
@@ -227,6 +254,7 @@ class OfflineDataModule(L.LightningDataModule):
             return
         if self.collect:
             for checkpoint, role in collect_checkpoints(self.collect):
+                _quoted(checkpoint, f"move it, or name it by a plainer path in dataset.collect ({role})")
                 if checkpoint.is_file():
                     continue
                 fix = (
@@ -238,7 +266,7 @@ class OfflineDataModule(L.LightningDataModule):
                 raise DatasetNotFoundError(
                     f"dataset {self.name!r} is collected on first use from the behaviour policy "
                     f"{checkpoint} ({role}), which does not exist{_shipped_note(checkpoint)}; train one "
-                    f"(`python -m gendgrl.online.ppo env.game=<game>`) {fix}"
+                    f"(`python -m gendgrl.online.ppo env.game={self.collect.get('game')}`) {fix}"
                 )
             return
         looked = [str(self.store_dir)] + ([str(self.raw_dir)] if self.raw_dir else [])
@@ -257,10 +285,11 @@ class OfflineDataModule(L.LightningDataModule):
         recorded, wanted = json.loads(path.read_text()), collect_fingerprint(self.collect)
         differ = sorted(k for k in set(recorded) | set(wanted) if recorded.get(k) != wanted.get(k))
         if differ:
+            shown = "; ".join(f"{k}: {recorded.get(k)} then, {wanted.get(k)} now" for k in differ)
             raise store_lib.StoreError(
                 f"dataset {self.name!r} in {self.raw_dir} (store {self.store_dir}) was collected with other "
-                f"dataset.collect settings (they differ in: {', '.join(differ)}); delete both folders to "
-                "collect it again, or set paths.data_dir to another folder"
+                f"dataset.collect settings (they differ in: {', '.join(differ)}; {shown}); delete both "
+                "folders to collect it again, or set paths.data_dir to another folder"
             )
 
     def prepare_data(self) -> None:
@@ -279,7 +308,6 @@ class OfflineDataModule(L.LightningDataModule):
         with store_lock(self.store_dir):
             if self.collect and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
                 import shutil
-                import subprocess
 
                 # into a side folder, renamed when complete: a failed or killed collection leaves no
                 # episodes that a later run would take for the whole dataset
@@ -290,7 +318,7 @@ class OfflineDataModule(L.LightningDataModule):
                 manifest_path(partial).unlink(missing_ok=True)
                 log_dir = self.raw_dir.with_name(f"{self.raw_dir.name}.collect")
                 command = collect_command(self.collect, partial, self.store_dir, log_dir)
-                if subprocess.run(command).returncode != 0:
+                if _run_dying_with_parent(command) != 0:
                     shutil.rmtree(partial, ignore_errors=True)
                     manifest_path(partial).unlink(missing_ok=True)
                     raise store_lib.StoreError(
