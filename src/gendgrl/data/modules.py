@@ -283,6 +283,7 @@ class OfflineDataModule(L.LightningDataModule):
         if not path.is_file():  # collected before fingerprints were recorded, or put there by hand
             return
         recorded, wanted = json.loads(path.read_text()), collect_fingerprint(self.collect)
+        recorded["overrides"] = _data_overrides(recorded.get("overrides"))  # as recorded by older versions
         differ = sorted(k for k in set(recorded) | set(wanted) if recorded.get(k) != wanted.get(k))
         if differ:
             shown = "; ".join(f"{k}: {recorded.get(k)} then, {wanted.get(k)} now" for k in differ)
