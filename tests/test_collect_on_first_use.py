@@ -115,11 +115,10 @@ dm.prepare_data()
     parent = subprocess.Popen([sys.executable, "-c", script])
     child = None
     for _ in range(600):  # the collector starts within seconds
-        found = subprocess.run(
-            ["pgrep", "-P", str(parent.pid)], capture_output=True, text=True
-        ).stdout.split()
+        procs = [p for p in Path("/proc").iterdir() if p.name.isdigit()]
+        found = [int(p.name) for p in procs if _parent_pid(p) == parent.pid]
         if found:
-            child = int(found[0])
+            child = found[0]
             break
         time.sleep(0.1)
     assert child is not None, "the collector did not start"
@@ -141,3 +140,10 @@ def test_a_checkpoint_path_hydra_would_misread_is_refused_before_any_work(tmp_pa
     with pytest.raises(store_lib.StoreError, match=r"cannot be passed to collect.py .*\(checkpoint\)"):
         datamodule(tmp_path, odd).check_available()
     assert not (tmp_path / "raw").exists()
+
+
+def _parent_pid(proc: Path) -> int | None:
+    try:  # /proc/<pid>/stat: "pid (name) state ppid ...", the name may hold spaces
+        return int(proc.joinpath("stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
