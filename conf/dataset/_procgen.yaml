@@ -17,5 +17,5 @@ selection:
   how: random             # random (whole episodes under the seed) | top_return (the official BC loader)
   episodes_per_level: null
   whole_episodes: false   # true keeps the last episode whole (>= num_transitions), as the official DT loader
-collect: null            # {recipe, game, checkpoint, seed, overrides}: collect.py makes it on first use
+collect: null            # {recipe, game, checkpoint, seed, overrides[, sources]}: collect.py makes it on first use
 fetch_hint: "gendgrl-download --category ${.category} --games ${env.game} --root ${paths.data_dir}/procgen"

@@ -20,6 +20,10 @@ __version__ = "0.1.0"
 OmegaConf.register_new_resolver("add", lambda *xs: sum(int(x) for x in xs), replace=True)
 
 
+# the shipped behaviour policies, ppo_<game>[_<kind>].pt (assets/README.md)
+ASSETS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets")
+
+
 def shipped_policy(game: str, kind: str = "") -> str:
     """The behaviour policy shipped for `game` (`gendgrl/assets/ppo_<game>[_<kind>].pt`), as
     `${shipped_policy:${env.game}}` or `${shipped_policy:${env.game},suboptimal}` in configs; relative to the
@@ -27,7 +31,7 @@ def shipped_policy(game: str, kind: str = "") -> str:
     whoever reads it (the dataset lists the shipped policies)."""
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent / "assets" / f"ppo_{game}{'_' + kind if kind else ''}.pt"
+    path = Path(ASSETS_DIR).resolve() / f"ppo_{game}{'_' + kind if kind else ''}.pt"
     try:
         return str(path.relative_to(Path.cwd().resolve()))
     except ValueError:

@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
+from gendgrl import ASSETS_DIR
 from gendgrl.envs import procgen
 from gendgrl.utils import recorded_path
 
-ASSETS = Path(__file__).resolve().parent / "assets"
+ASSETS = Path(ASSETS_DIR)
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 QUICKSTART_GAME = "coinrun"  # the game of Cobbe et al. (2019)'s study of overfitting to training levels
 TEST_LEVELS = procgen.LevelSplit("test", 250, None)

@@ -113,9 +113,7 @@ def collect_checkpoints(spec: dict[str, Any]) -> list[tuple[Path, str]]:
 
 def collect_fingerprint(spec: dict[str, Any]) -> dict[str, Any]:
     """What a dataset collected on first use was made from: the spec's recipe, game, seed, sources and
-    overrides, and the content hash of every checkpoint it read (paths differ between machines)."""
-    import hashlib
-
+    overrides, and the checksum of every checkpoint it read (paths differ between machines)."""
     return {
         "recipe": str(spec["recipe"]),
         "game": str(spec["game"]),
@@ -129,7 +127,7 @@ def collect_fingerprint(spec: dict[str, Any]) -> dict[str, Any]:
         ],  # fmt: skip
         "overrides": _data_overrides(spec.get("overrides")),
         "checkpoints": {
-            role: hashlib.sha1(path.read_bytes()).hexdigest() if path.is_file() else None
+            role: store_lib.file_checksum(path) if path.is_file() else None
             for path, role in collect_checkpoints(spec)
         },
     }
@@ -140,9 +138,9 @@ def _fingerprint_path(raw_dir: Path) -> Path:
 
 
 def _shipped_note(checkpoint: Path) -> str:
-    from gendgrl import shipped_policy
+    from gendgrl import ASSETS_DIR
 
-    assets = Path(shipped_policy("none")).resolve().parent
+    assets = Path(ASSETS_DIR).resolve()
     if checkpoint.resolve().parent != assets:
         return ""
     shipped = ", ".join(sorted(p.name for p in assets.glob("ppo_*.pt"))) or "none"
