@@ -252,3 +252,30 @@ def test_findings_of_an_unfinished_study_say_what_is_missing(tmp_path):
     (tmp_path / "report.json").write_text(json.dumps({"aggregate": _report()["aggregate"] + other}))
     main([str(tmp_path)])
     assert json.loads((tmp_path / "findings.json").read_text())["F1"]["verdict"] == "inconclusive"
+
+
+def test_the_study_time_sums_each_runs_invocations_and_skips_the_gaps_between_them(tmp_path):
+    import os
+    from datetime import datetime
+
+    from benchmarks.study_time import measure
+
+    def log(run, *lines):
+        run.mkdir(parents=True)
+        text = "".join(f"[2026-12-17 {t},000][{src}][INFO] - {msg}\n" for t, src, msg in lines)
+        (run / "train.log").write_text(text)
+
+    start = ("gendgrl.train", "accelerator cpu (requested auto)")
+    done = tmp_path / "starpilot/levels10/bc/seed0"
+    log(done, ("10:00:00", *start), ("10:20:00", "lightning", "epoch 1"),  # killed, resumed an hour later
+        ("11:00:00", *start), ("11:04:00", "lightning", "`Trainer.fit` stopped"))  # fmt: skip
+    (done / "results.json").write_text("{}")
+    finished = datetime(2026, 12, 17, 11, 5).timestamp()
+    os.utime(done / "results.json", (finished, finished))
+    log(tmp_path / "starpilot/levels10/bc/seed1", ("12:00:00", *start), ("12:30:00", "lightning", "epoch 0"))
+
+    out = measure(tmp_path)
+    assert out["finished_runs"] == 1
+    assert out["cells"]["starpilot/levels10/bc"]["mean_minutes"] == pytest.approx(25.0)
+    assert out["run_hours"] == pytest.approx(25 / 60)
+    assert out["unfinished"] == ["starpilot/levels10/bc/seed1"]
