@@ -226,6 +226,16 @@ def test_findings_follow_the_rules_fixed_before_the_results():
     assert [c["verdict"] for c in f3["comparisons"]] == ["reproduced", "not reproduced"]
 
 
+def test_the_findings_table_gives_the_numbers_each_verdict_rests_on():
+    from gendgrl.report.findings import findings, markdown
+
+    below = {f"many_{a}_test": (0.1, 0.05, 0.2) for a in ("bcq", "cql", "iql")}
+    table = markdown(findings(_report(**below))).splitlines()
+    f1_row = next(line for line in table if line.startswith("| F1"))
+    assert "bc vs iql: " in f1_row and "[0.050, 0.200]" in f1_row
+    assert "bct vs" not in f1_row  # the sequence models' pairs are beside the verdict, not under it
+
+
 def test_findings_of_an_unfinished_study_say_what_is_missing(tmp_path):
     from gendgrl.report.findings import main
 
