@@ -226,6 +226,27 @@ def test_findings_follow_the_rules_fixed_before_the_results():
     assert [c["verdict"] for c in f3["comparisons"]] == ["reproduced", "not reproduced"]
 
 
+def test_a_condition_not_yet_run_leaves_only_its_findings_unmeasured(tmp_path):
+    from gendgrl.report.findings import FEW, SINGLE, main
+
+    report = _report(**{f"many_{a}_test": (0.1, 0.05, 0.2) for a in ("bcq", "cql", "iql")})
+    report["aggregate"] = [r for r in report["aggregate"] if r["dataset"] != SINGLE]
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    main([str(tmp_path)])
+    result = json.loads((tmp_path / "findings.json").read_text())
+    assert {k: v["verdict"] for k, v in result.items()} == {
+        "F1": "reproduced", "F2": "inconclusive", "F3": "not measured yet", "F4": "reproduced"
+    }  # fmt: skip
+    assert f"no run of {SINGLE} in the report: run the whole study" in (tmp_path / "findings.md").read_text()
+    # a report with none of the study's conditions is refused, not read as three unmeasured findings
+    report["aggregate"] = [
+        {**r, "dataset": "procgen_1m_expert"} for r in report["aggregate"] if r["dataset"] == FEW
+    ]
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    with pytest.raises(SystemExit, match="no run of the mini-study"):
+        main([str(tmp_path)])
+
+
 def test_the_findings_table_gives_the_numbers_each_verdict_rests_on():
     from gendgrl.report.findings import findings, markdown
 

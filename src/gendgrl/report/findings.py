@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,11 @@ PAPER = {
     "F3": "on a single level with mixed data, offline RL (CQL, IQL) matches or beats BC",
     "F4": "with expert data from 200 levels, train return is above test return for every method",
 }
+
+
+RUN_THE_STUDY = (
+    "run the whole study (python train.py -m experiment=mini_all hydra/launcher=local) and report it again"
+)
 
 
 class FindingsError(ValueError):
@@ -60,8 +66,7 @@ def _cell(rows: dict, dataset: str, algo: str, split: str) -> dict[str, Any]:
         return rows[(dataset, algo, split)]
     except KeyError:
         raise FindingsError(
-            f"the report has no {split} row for {algo} on {dataset}: run the whole study "
-            "(python train.py -m experiment=mini_all hydra/launcher=local) and report it again"
+            f"the report has no {split} row for {algo} on {dataset}: {RUN_THE_STUDY}"
         ) from None
 
 
@@ -98,36 +103,55 @@ def findings(report: dict[str, Any]) -> dict[str, Any]:
             raise FindingsError(f"the report has two {key[2]} rows for {key[1]} on {key[0]}")
         rows[key] = row
 
+    measured = {dataset for dataset, _, _ in rows}
+    if not measured & {MANY, FEW, SINGLE}:
+        raise FindingsError(f"the report has no run of the mini-study: {RUN_THE_STUDY}")
+
     def cell(dataset: str, algo: str, split: str) -> dict[str, Any]:
         return _cell(rows, dataset, algo, split)
 
-    f1 = [
-        _compare(f"{a} vs {b}", cell(MANY, a, "test"), cell(MANY, b, "test"), "above")
-        for a in IMITATION
-        for b in OFFLINE_RL
-    ]
-    f2 = [
-        _compare(f"{algo} {what}: 200 vs 10 levels", cell(MANY, algo, split), cell(FEW, algo, split), wanted)
-        for algo in ALGOS
-        for split, wanted, what in (("test", "above", "test IQM"), ("gap", "below", "gap"))
-    ]
-    f3 = [
-        _compare(f"{a} vs bc", cell(SINGLE, a, "test"), cell(SINGLE, "bc", "test"), "above")
-        for a in ("cql", "iql")
-    ]
-    f4 = [_compare(f"{algo} gap", cell(MANY, algo, "gap"), None, "above") for algo in ALGOS]
+    def f1() -> list[dict]:
+        return [
+            _compare(f"{a} vs {b}", cell(MANY, a, "test"), cell(MANY, b, "test"), "above")
+            for a in IMITATION
+            for b in OFFLINE_RL
+        ]
 
-    def finding(what: str, comparisons: list[dict], headline: str = "") -> dict[str, Any]:
-        """`headline`: the prefix of the comparisons the verdict rests on (all of them when empty)."""
+    def f2() -> list[dict]:
+        return [
+            _compare(
+                f"{algo} {what}: 200 vs 10 levels", cell(MANY, algo, split), cell(FEW, algo, split), wanted
+            )
+            for algo in ALGOS
+            for split, wanted, what in (("test", "above", "test IQM"), ("gap", "below", "gap"))
+        ]
+
+    def f3() -> list[dict]:
+        return [
+            _compare(f"{a} vs bc", cell(SINGLE, a, "test"), cell(SINGLE, "bc", "test"), "above")
+            for a in ("cql", "iql")
+        ]
+
+    def f4() -> list[dict]:
+        return [_compare(f"{algo} gap", cell(MANY, algo, "gap"), None, "above") for algo in ALGOS]
+
+    def finding(what: str, needs: tuple[str, ...], compare: Callable[[], list[dict]], headline: str = ""):
+        """`headline`: the prefix of the comparisons the verdict rests on (all of them when empty). A
+        condition with no run in the report leaves its findings unmeasured; a partly run one is an error."""
+        missing = [dataset for dataset in needs if dataset not in measured]
+        if missing:
+            return {"what": what, "comparisons": [], "headline": [], "verdict": "not measured yet",
+                    "missing": f"no run of {', '.join(missing)} in the report: {RUN_THE_STUDY}"}  # fmt: skip
+        comparisons = compare()
         counted = [c for c in comparisons if c["compare"].startswith(headline)]
         return {"what": what, "comparisons": comparisons, "headline": [c["compare"] for c in counted],
                 "verdict": _combine([c["verdict"] for c in counted])}  # fmt: skip
 
     out = {
-        "F1": finding("test IQM on levels200", f1, "bc vs"),
-        "F2": finding("levels200 against levels10, BC's test IQM and gap", f2, "bc "),
-        "F3": finding("test IQM on level 40", f3),
-        "F4": finding("normalized gap (train - test) on levels200", f4),
+        "F1": finding("test IQM on levels200", (MANY,), f1, "bc vs"),
+        "F2": finding("levels200 against levels10, BC's test IQM and gap", (MANY, FEW), f2, "bc "),
+        "F3": finding("test IQM on level 40", (SINGLE,), f3),
+        "F4": finding("normalized gap (train - test) on levels200", (MANY,), f4),
     }
     for key, f in out.items():
         f["paper"] = PAPER[key]
@@ -146,10 +170,14 @@ def markdown(result: dict[str, Any]) -> str:
     ]
     for key, f in result.items():
         counted = [c for c in f["comparisons"] if c["compare"] in f["headline"]]
-        measured = "; ".join(f"{c['compare']}: {c['measured']}" for c in counted)
+        measured = "; ".join(f"{c['compare']}: {c['measured']}" for c in counted) or f["missing"]
         lines.append(f"| {key} | {f['paper']} | {f['what']}: {measured} | **{f['verdict']}** |")
     for key, f in result.items():
-        lines += ["", f"## {key}: {f['verdict']}", "", "| comparison | measured | verdict |", "|---|---|---|"]
+        lines += ["", f"## {key}: {f['verdict']}", ""]
+        if not f["comparisons"]:
+            lines.append(f["missing"])
+            continue
+        lines += ["| comparison | measured | verdict |", "|---|---|---|"]
         lines += [f"| {c['compare']} | {c['measured']} | {c['verdict']} |" for c in f["comparisons"]]
     return "\n".join(lines) + "\n"
 
