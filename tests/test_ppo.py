@@ -22,13 +22,15 @@ from gendgrl.quickstart import shipped_checkpoint
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 
 
-def test_shipped_checkpoint_beats_a_random_policy_on_the_same_levels():
-    policy = ppo.load_policy(shipped_checkpoint("starpilot"), precision="fp32", seed=0)
-    game = policy.meta["game"]
+# jumper's 0-or-10 rewards and 1.5x-random policy need more episodes than starpilot's dense ones
+@pytest.mark.parametrize("game, episodes", [("starpilot", 24), ("coinrun", 24), ("jumper", 96)])
+def test_shipped_checkpoint_beats_a_random_policy_on_the_same_levels(game, episodes):
+    policy = ppo.load_policy(shipped_checkpoint(game), precision="fp32", seed=0)
+    assert policy.meta["game"] == game
     assert policy.meta["arch"]["name"] == ppo.ARCH_NAME and policy.meta["score"] is not None
     levels = procgen.LevelSplit("train", 0, 200)
-    trained = procgen.evaluate(policy, game, levels, episodes=24, num_envs=24, seed=3)
-    random = procgen.evaluate(procgen.RandomPolicy(0), game, levels, episodes=24, num_envs=24, seed=3)
+    trained = procgen.evaluate(policy, game, levels, episodes=episodes, num_envs=24, seed=3)
+    random = procgen.evaluate(procgen.RandomPolicy(0), game, levels, episodes=episodes, num_envs=24, seed=3)
     assert list(trained.levels) == list(random.levels)
     assert trained.mean > random.mean + 1.0, (trained.mean, random.mean)
 
