@@ -79,7 +79,7 @@ def test_a_tiny_quickstart_writes_the_table_the_plot_and_every_episode(tmp_path,
     assert written["rows"] == json.loads(json.dumps(summary["rows"]))
     by_policy = {(row["policy"], row["train_levels"]) for row in written["rows"]}
     assert by_policy == {
-        ("BC, 1 levels", 1), ("BC, 3 levels", 3),
+        ("BC, 1 level", 1), ("BC, 3 levels", 3),
         ("PPO behaviour (online)", 1), ("PPO behaviour (online)", 3),
         ("random policy", 1), ("random policy", 3),
     }  # fmt: skip
@@ -94,4 +94,4 @@ def test_a_tiny_quickstart_writes_the_table_the_plot_and_every_episode(tmp_path,
     assert (tmp_path / "out" / written["plot"].rsplit("/", 1)[-1]).stat().st_size > 0
     assert written["runs"]["1"]["dataset"]["transitions"] >= 300
     out = capsys.readouterr().out
-    assert "BC's gap from 1 levels" in out and "from 3 levels" in out
+    assert "BC's gap from 1 level:" in out and "from 3 levels" in out

@@ -208,7 +208,7 @@ def run(
         stage_seconds[f"collect_levels{n}"] = time.time() - mark
         step += 1
         mark = time.time()
-        print(f"[{step}/{steps}] training BC on {collection['transitions']} transitions from {n} levels")
+        print(f"[{step}/{steps}] training BC on {collection['transitions']} transitions from {_levels(n)}")
         overrides = [
             "algo=bc",
             "dataset=procgen_expert_1m",  # category 1M_E: the folder the expert recipe wrote
@@ -242,11 +242,8 @@ def run(
             },
             "results": recorded_path(out / f"levels{n}" / "bc" / "results.json"),
         }
-        rows.append(
-            _row(
-                f"BC, {n} levels", n, bc["splits"]["train"]["returns"], bc["splits"]["test"]["returns"], seed
-            )
-        )
+        splits = bc["splits"]
+        rows.append(_row(f"BC, {_levels(n)}", n, splits["train"]["returns"], splits["test"]["returns"], seed))
 
     mark = time.time()
     # the baselines on each BC run's training levels: a few levels can be easier or harder than test levels
@@ -286,12 +283,16 @@ def run(
     few, most = rows[levels.index(min(levels))], rows[levels.index(max(levels))]
     apart = few["gap"][1] > most["gap"][2]
     print(
-        f"BC's gap from {min(levels)} levels: {_fmt(few['gap'])}; from {max(levels)} levels: "
+        f"BC's gap from {_levels(min(levels))}: {_fmt(few['gap'])}; from {_levels(max(levels))}: "
         f"{_fmt(most['gap'])} ({'intervals apart' if apart else 'intervals overlap'}). "
         f"plot: {summary['plot']}; total {summary['seconds'] / 60:.1f} min "
         f"({summary['cpu_seconds'] / 60:.1f} min of CPU time)"
     )
     return summary
+
+
+def _levels(n: int) -> str:
+    return "1 level" if n == 1 else f"{n} levels"
 
 
 def _fmt(stat: tuple[float, float, float]) -> str:
