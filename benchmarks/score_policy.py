@@ -17,7 +17,7 @@ import json
 import numpy as np
 
 from gendgrl.envs import procgen
-from gendgrl.online.ppo import load_checkpoint, load_policy
+from gendgrl.online.ppo import CheckpointError, load_checkpoint, load_policy
 from gendgrl.utils import recorded_path
 
 TEST_LEVELS = procgen.LevelSplit("test", 250, None)
@@ -26,9 +26,12 @@ TEST_LEVELS = procgen.LevelSplit("test", 250, None)
 def score(path: str, episodes: int = 100, levels: tuple[int, int] | None = None) -> dict:
     if episodes < 1:
         raise SystemExit(f"--episodes {episodes}: must be >= 1")
-    if levels is not None and not 0 <= levels[0] < levels[1]:
-        raise SystemExit(f"--levels {levels[0]} {levels[1]}: give START < STOP, both >= 0")
-    meta = load_checkpoint(path)
+    if levels is not None and not 0 <= levels[0] < levels[1] <= 2**31 - 1:
+        raise SystemExit(f"--levels {levels[0]} {levels[1]}: give 0 <= START < STOP <= 2^31 - 1")
+    try:
+        meta = load_checkpoint(path)
+    except CheckpointError as exc:
+        raise SystemExit(str(exc)) from None
     game = meta["game"]
     train = meta.get("train_levels") or {"name": "train", "start": 0, "stop": 200}
     if levels is not None:

@@ -10,6 +10,9 @@ invocation that only found the run finished costs about nothing. Work an interru
 last checkpoint) is counted up to the last event it wrote, so the total is a slight overestimate of an
 uninterrupted study. `--parallel N` divides the total by the number of runs that ran at a time: the wall
 clock of an uninterrupted study on the same machine under the same load.
+
+`train.log` times are local times: read them in the time zone they were written in (`TZ=...`). A log whose
+times disagree with its TensorBoard files' is refused rather than measured wrong.
 """
 
 from __future__ import annotations
@@ -26,78 +29,158 @@ from gendgrl.utils import atomic_write_json, recorded_path
 
 LOG_TIME = re.compile(r"^\[(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3})\]")
 INVOCATION_START = "[gendgrl.train][INFO] - accelerator "
+SEED_FOLDER = re.compile(r"seed-?\d+")
+EVENT_FILE_SLACK_S = 600  # a run's first TensorBoard file is made within minutes of its invocation's start
+RESULTS_SLACK_S = 1800  # results.json is written after the final evaluation, minutes after the last event
+
+
+class StudyTimeError(ValueError):
+    """A run folder whose times cannot be measured: it is listed, not counted."""
+
+
+class TimeZoneError(StudyTimeError):
+    """The logs were written in another time zone: every run would be measured wrong."""
 
 
 def _log_times(log: Path) -> tuple[list[float], list[float]]:
     """(every timestamp, the timestamps that start an invocation) of a run's train.log."""
     times, starts = [], []
-    for line in log.read_text(errors="replace").splitlines():
+    try:
+        text = log.read_text(errors="replace")
+    except OSError as exc:
+        raise StudyTimeError(f"cannot read its train.log ({exc.strerror})") from None
+    for line in text.splitlines():
         m = LOG_TIME.match(line)
         if m is None:
             continue
-        t = datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
+        try:
+            t = datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
+        except ValueError:  # a bracketed line that is not a time
+            continue
         times.append(t)
         if INVOCATION_START in line:
             starts.append(t)
-    return times, starts
+    return times, sorted(starts)
 
 
-def _event_times(run: Path) -> list[float]:
-    times = []
-    for events in run.glob("tensorboard/**/events.out.tfevents.*"):
+def _event_files(run: Path) -> list[Path]:
+    return [p for p in run.glob("tensorboard/**/events.out.tfevents.*") if p.is_file()]
+
+
+def _event_times(events: Path) -> list[float]:
+    try:
         acc = EventAccumulator(str(events), size_guidance={"scalars": 0})
         acc.Reload()
-        times += [e.wall_time for tag in acc.Tags()["scalars"] for e in acc.Scalars(tag)]
-    return times
+        return [e.wall_time for tag in acc.Tags()["scalars"] for e in acc.Scalars(tag)]
+    except Exception:  # a truncated file (a killed run) holds no usable times; its invocation ends earlier
+        return []
+
+
+def _check_time_zone(run: Path, starts: list[float], events: list[Path]) -> None:
+    """A TensorBoard file is named by its creation time (whole epoch seconds): the run's first one is made
+    minutes after an invocation's start, whatever the time zone, so a log read in another zone shows."""
+    created = []
+    for path in events:
+        try:
+            created.append(float(path.name.split(".")[3]))
+        except (IndexError, ValueError):
+            continue
+    if not created:
+        return
+    first = min(created)
+    if not any(-1 <= first - s <= EVENT_FILE_SLACK_S for s in starts):
+        nearest = min(starts, key=lambda s: abs(first - s))
+        raise TimeZoneError(
+            f"{recorded_path(run)}: its train.log times and its TensorBoard files disagree by "
+            f"{(nearest - first) / 3600:+.1f} h; read the log in the time zone it was written in "
+            "(TZ=<zone> python -m benchmarks.study_time ...)"
+        )
 
 
 def run_seconds(run: Path) -> float:
     """Seconds of work in one run folder, summed over its invocations."""
     times, starts = _log_times(run / "train.log")
     if not starts:
-        return 0.0
-    times += _event_times(run)
-    if (run / "results.json").exists():
-        times.append((run / "results.json").stat().st_mtime)
+        raise StudyTimeError(f"no line of its train.log starts an invocation ({INVOCATION_START.strip()!r})")
+    events = _event_files(run)
+    _check_time_zone(run, starts, events)
+    for path in events:
+        times += _event_times(path)
+    finished = (run / "results.json").stat().st_mtime
+    if finished - max(times) <= RESULTS_SLACK_S:  # a copy that did not keep file times would stretch the run
+        times.append(finished)
     total = 0.0
     for i, start in enumerate(starts):
         stop = starts[i + 1] if i + 1 < len(starts) else float("inf")
-        total += max(t for t in times if start <= t < stop) - start
+        total += max((t for t in times if start <= t < stop), default=start) - start
     return total
+
+
+def _cell(rel: Path) -> str:
+    """A run's cell: its path above the seed folder (`.../seed0` or `.../seed0/job3`)."""
+    parts = rel.parts
+    seeds = [i for i, part in enumerate(parts) if SEED_FOLDER.fullmatch(part)]
+    return str(Path(*parts[: seeds[-1]])) if seeds and seeds[-1] > 0 else str(rel.parent)
 
 
 def measure(sweep: Path) -> dict:
     cells: dict[str, list[float]] = defaultdict(list)
-    unfinished = []
-    for results_dir in sorted(p.parent for p in sweep.rglob("train.log")):
-        rel = results_dir.relative_to(sweep)
-        if not (results_dir / "results.json").exists():
+    unfinished, not_counted = [], []
+    runs = {p.parent for p in sweep.rglob("train.log")} | {p.parent for p in sweep.rglob("results.json")}
+    for run in sorted(runs):
+        rel = run.relative_to(sweep)
+        if not (run / "results.json").is_file():
             unfinished.append(str(rel))
             continue
-        cells[str(rel.parent)].append(run_seconds(results_dir))
+        if not (run / "train.log").is_file():
+            not_counted.append(f"{rel} (no train.log)")
+            continue
+        try:
+            cells[_cell(rel)].append(run_seconds(run))
+        except TimeZoneError:
+            raise
+        except StudyTimeError as exc:
+            not_counted.append(f"{rel} ({exc})")
     return {
         "sweep": recorded_path(sweep),
         "cells": {cell: {"runs": len(s), "mean_minutes": sum(s) / len(s) / 60} for cell, s in cells.items()},
         "finished_runs": sum(len(s) for s in cells.values()),
         "run_hours": sum(map(sum, cells.values())) / 3600,
         "unfinished": unfinished,
+        "not_counted": not_counted,
     }
 
 
-def main() -> None:
+def _writable(path: Path) -> str | None:
+    if path.is_dir():
+        return "is a folder"
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else f"{recorded_path(parent)} is a file"
+    return None
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.study_time", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     parser.add_argument("sweep", type=Path, help="a multirun folder, e.g. multirun/mini")
     parser.add_argument("--parallel", type=int, default=2, help="runs that ran at a time (default 2)")
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers here")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if not args.sweep.is_dir():
         raise SystemExit(f"{args.sweep}: no such folder; give the sweep's folder, e.g. multirun/mini")
     if args.parallel < 1:
         raise SystemExit(f"--parallel {args.parallel}: must be >= 1")
-    out = measure(args.sweep)
+    if args.json is not None and (problem := _writable(args.json)):
+        raise SystemExit(
+            f"--json {args.json}: {problem}; give a file's path, e.g. docs/results/mini/run_time.json"
+        )
+    try:
+        out = measure(args.sweep)
+    except StudyTimeError as exc:
+        raise SystemExit(str(exc)) from None
     if out["finished_runs"] == 0:
-        raise SystemExit(f"{args.sweep}: no finished run (no results.json beside a train.log)")
+        raise SystemExit(f"{args.sweep}: no finished run to measure (a results.json beside a train.log)")
     out["parallel"] = args.parallel
     out["wall_hours"] = out["run_hours"] / args.parallel
     print("| cell | runs | minutes per run |\n|---|---|---|")
@@ -107,8 +190,13 @@ def main() -> None:
           f"{args.parallel} at a time: {out['wall_hours']:.2f} h of wall clock")  # fmt: skip
     if out["unfinished"]:
         print(f"not counted, unfinished: {', '.join(out['unfinished'])}")
+    if out["not_counted"]:
+        print(f"not counted, finished: {', '.join(out['not_counted'])}")
     if args.json is not None:
-        atomic_write_json(args.json, out)
+        try:
+            atomic_write_json(args.json, out)
+        except OSError as exc:
+            raise SystemExit(f"--json {args.json}: cannot write it ({exc.strerror})") from None
 
 
 if __name__ == "__main__":

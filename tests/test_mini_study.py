@@ -243,8 +243,34 @@ def test_a_condition_not_yet_run_leaves_only_its_findings_unmeasured(tmp_path):
         {**r, "dataset": "procgen_1m_expert"} for r in report["aggregate"] if r["dataset"] == FEW
     ]
     (tmp_path / "report.json").write_text(json.dumps(report))
-    with pytest.raises(SystemExit, match="no run of the mini-study"):
+    with pytest.raises(SystemExit, match="no condition of the mini-study that a finding needs"):
         main([str(tmp_path)])
+    # only the few-level condition: no finding can be measured, so none is written
+    report["aggregate"] = [r for r in _report()["aggregate"] if r["dataset"] == FEW]
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    with pytest.raises(SystemExit, match="no condition of the mini-study that a finding needs"):
+        main([str(tmp_path)])
+
+
+@pytest.mark.parametrize(
+    "iqm_ci, message",
+    [([0.1, float("nan")], "no finite IQM and 95% interval"), ([0.6, 0.4], "low end is above its high end"),
+     (None, "no finite IQM"), ([0.4], "no finite IQM")],
+)  # fmt: skip
+def test_a_report_row_the_rules_cannot_read_is_refused_and_the_old_findings_kept(tmp_path, iqm_ci, message):
+    from gendgrl.report.findings import main
+
+    (tmp_path / "findings.md").write_text("the last findings")
+    report = _report()
+    report["aggregate"][5]["iqm_ci"] = iqm_ci
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    with pytest.raises(SystemExit, match=message):
+        main([str(tmp_path)])
+    for broken in ("{not json", "[1, 2]"):
+        (tmp_path / "report.json").write_text(broken)
+        with pytest.raises(SystemExit, match="not JSON|not a gendgrl-report report.json"):
+            main([str(tmp_path)])
+    assert (tmp_path / "findings.md").read_text() == "the last findings"
 
 
 def test_the_findings_table_gives_the_numbers_each_verdict_rests_on():
@@ -289,7 +315,7 @@ def test_the_study_time_sums_each_runs_invocations_and_skips_the_gaps_between_th
     import os
     from datetime import datetime
 
-    from benchmarks.study_time import measure
+    from benchmarks.study_time import main, measure
 
     def log(run, *lines):
         run.mkdir(parents=True)
@@ -305,8 +331,23 @@ def test_the_study_time_sums_each_runs_invocations_and_skips_the_gaps_between_th
     os.utime(done / "results.json", (finished, finished))
     log(tmp_path / "starpilot/levels10/bc/seed1", ("12:00:00", *start), ("12:30:00", "lightning", "epoch 0"))
 
+    # a finished run whose log has no invocation start is listed, not counted as 0 minutes
+    log(tmp_path / "starpilot/levels10/bc/seed2", ("13:00:00", "lightning", "epoch 0"))
+    (tmp_path / "starpilot/levels10/bc/seed2/results.json").write_text("{}")
+
     out = measure(tmp_path)
     assert out["finished_runs"] == 1
     assert out["cells"]["starpilot/levels10/bc"]["mean_minutes"] == pytest.approx(25.0)
     assert out["run_hours"] == pytest.approx(25 / 60)
     assert out["unfinished"] == ["starpilot/levels10/bc/seed1"]
+    (not_counted,) = out["not_counted"]
+    assert not_counted.startswith(
+        "starpilot/levels10/bc/seed2 (no line of its train.log starts an invocation"
+    )
+    # a TensorBoard file made hours from any start: the log is being read in another time zone
+    (done / "tensorboard").mkdir()
+    (done / "tensorboard" / f"events.out.tfevents.{int(finished) + 5 * 3600}.host.1.0").write_bytes(b"")
+    with pytest.raises(
+        SystemExit, match=r"disagree by -5.\d h; read the log in the time zone it was written"
+    ):
+        main([str(tmp_path)])

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -61,6 +62,25 @@ def _combine(verdicts: list[str]) -> str:
     return "reproduced" if verdicts and all(v == "reproduced" for v in verdicts) else "inconclusive"
 
 
+def _check_row(row: dict[str, Any]) -> None:
+    """A row the rules can read: its keys, and a finite IQM inside a finite interval."""
+    missing = [k for k in ("dataset", "algo", "split", "iqm", "iqm_ci") if k not in row]
+    if missing:
+        raise FindingsError(f"an aggregate row of the report lacks {', '.join(missing)}: {row!r}")
+    interval = row["iqm_ci"]
+    numbers = [row["iqm"], *interval] if isinstance(interval, list) and len(interval) == 2 else []
+    if not numbers or not all(isinstance(x, int | float) and math.isfinite(x) for x in numbers):
+        raise FindingsError(
+            f"the {row['split']} row of {row['algo']} on {row['dataset']} has no finite IQM and 95% interval "
+            f"(iqm {row['iqm']!r}, iqm_ci {interval!r}): report it again with gendgrl-report"
+        )
+    if not interval[0] <= interval[1]:
+        raise FindingsError(
+            f"the {row['split']} row of {row['algo']} on {row['dataset']} has an interval whose low end is "
+            f"above its high end ({interval!r}): report it again with gendgrl-report"
+        )
+
+
 def _cell(rows: dict, dataset: str, algo: str, split: str) -> dict[str, Any]:
     try:
         return rows[(dataset, algo, split)]
@@ -84,6 +104,8 @@ def _compare(label: str, a: dict, b: dict | None, wanted: str) -> dict[str, str]
 
 def findings(report: dict[str, Any]) -> dict[str, Any]:
     """The four findings' comparisons and verdicts from a report's `aggregate` rows."""
+    if not isinstance(report, dict) or not isinstance(report.get("aggregate", []), list):
+        raise FindingsError("the report is not a gendgrl-report report.json (no list of aggregate rows)")
     if report.get("complete") is False:
         raise FindingsError(
             "the report is of an incomplete study (--allow-incomplete): finish it (run the same command "
@@ -91,8 +113,11 @@ def findings(report: dict[str, Any]) -> dict[str, Any]:
         )
     rows: dict[tuple[str, str, str], dict[str, Any]] = {}
     for row in report.get("aggregate", []):
+        if not isinstance(row, dict):
+            raise FindingsError(f"an aggregate row of the report is not an object: {row!r}")
         if row.get("experiment", EXPERIMENT) != EXPERIMENT or row.get("variant"):
             continue
+        _check_row(row)
         if row.get("interval", "ci95") != "ci95":
             raise FindingsError(
                 f"the report's intervals are {row['interval']!r}; the rules use 95% CIs: report it again "
@@ -104,8 +129,6 @@ def findings(report: dict[str, Any]) -> dict[str, Any]:
         rows[key] = row
 
     measured = {dataset for dataset, _, _ in rows}
-    if not measured & {MANY, FEW, SINGLE}:
-        raise FindingsError(f"the report has no run of the mini-study: {RUN_THE_STUDY}")
 
     def cell(dataset: str, algo: str, split: str) -> dict[str, Any]:
         return _cell(rows, dataset, algo, split)
@@ -153,6 +176,10 @@ def findings(report: dict[str, Any]) -> dict[str, Any]:
         "F3": finding("test IQM on level 40", (SINGLE,), f3),
         "F4": finding("normalized gap (train - test) on levels200", (MANY,), f4),
     }
+    if all(f["verdict"] == "not measured yet" for f in out.values()):
+        raise FindingsError(
+            f"the report has no condition of the mini-study that a finding needs: {RUN_THE_STUDY}"
+        )
     for key, f in out.items():
         f["paper"] = PAPER[key]
     return out
@@ -192,7 +219,13 @@ def main(argv: list[str] | None = None) -> None:
             f"{path} does not exist: run `gendgrl-report <sweep folder> --out {args.folder}` first"
         )
     try:
-        result = findings(json.loads(path.read_text()))
+        report = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SystemExit(
+            f"{path} is not JSON ({exc}): run `gendgrl-report <sweep folder> --out {args.folder}`"
+        ) from None
+    try:
+        result = findings(report)
     except FindingsError as exc:
         raise SystemExit(str(exc)) from None
     atomic_write_json(Path(args.folder) / "findings.json", result)
