@@ -63,7 +63,7 @@ PAPER_FIGURES: dict[str, dict[str, str]] = {
 CURVE_FIGURES = {  # curve -> (figure name, title, x label)
     "levels_fixed_transitions": (
         "procgen_scale_levels",
-        "The effect of data diversity: 1M expert transitions from more training levels",
+        "The effect of data diversity: a fixed number of expert transitions from more training levels",
         "training levels",
     ),
     "levels_proportional_validation": (
