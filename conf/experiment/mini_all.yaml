@@ -1,7 +1,7 @@
 # @package _global_
 # The paper's findings at CPU scale: one game (starpilot), the package's shipped behaviour policies, every
 # algorithm x 3 data conditions x 3 seeds = 54 runs. On a shared 2-core CPU they took 12.0 h of run time
-# (6.0 h at 2 at a time, over the 4 h aimed for): docs/results/mini/.
+# (6.0 h at 2 at a time; about 4.8 h projected for a quiet one; over the 4 h aimed for): docs/results/mini/.
 #   python train.py -m experiment=mini_all hydra/launcher=local     # the study; run it again to resume it
 #   gendgrl-report multirun/mini --out docs/results/mini
 #   python train.py experiment=mini_all mini_condition=levels10 algo=cql seed=1   # one cell
