@@ -26,7 +26,7 @@ TEST_LEVELS = procgen.LevelSplit("test", 250, None)
 def score(path: str, episodes: int = 100, levels: tuple[int, int] | None = None) -> dict:
     if episodes < 1:
         raise SystemExit(f"--episodes {episodes}: must be >= 1")
-    if levels is not None and not 0 <= levels[0] < levels[1] <= 2**31 - 1:
+    if levels is not None and not 0 <= levels[0] < levels[1] <= procgen.MAX_LEVEL:
         raise SystemExit(f"--levels {levels[0]} {levels[1]}: give 0 <= START < STOP <= 2^31 - 1")
     try:
         meta = load_checkpoint(path)
