@@ -49,3 +49,11 @@ final_eval:
   num_envs: 32
   splits: [train, val, test]
   checkpoint: best  # best | last (last = the official code's "final model")
+  # data = the "train" split draws from the training levels the data covers (recorded in results.json);
+  # split = from all of env.splits.train, seen or not (the official code)
+  train_levels: data
+# the action rule of every evaluation (validation and final; docs/protocol.md row 23): auto = each
+# algorithm's own (algo.module.action_selection), except on data from one level, where every method samples
+# from the softmax of its scores (a deterministic rule there replays one trajectory); algorithm | greedy |
+# sample | epsilon_greedy = that rule for every method
+eval_action_selection: auto

@@ -101,9 +101,9 @@ def test_early_stopping_triggers_and_final_evaluation_uses_the_best_checkpoint(t
 
     real_evaluate_splits = train_mod.evaluate_splits
 
-    def spy(module, cfg, splits, episodes):
+    def spy(module, cfg, splits, episodes, **kwargs):
         seen_in_final.append(_weights_fingerprint(module))
-        return real_evaluate_splits(module, cfg, splits, episodes)
+        return real_evaluate_splits(module, cfg, splits, episodes, **kwargs)
 
     monkeypatch.setattr(train_mod, "evaluate_splits", spy)
     cfg = tiny_config(tmp_path, "trainer.max_epochs=20", "callbacks.early_stopping.patience=3")

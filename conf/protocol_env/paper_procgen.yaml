@@ -2,6 +2,8 @@
 # protocol=paper on Procgen: the official offline training and evaluation scripts (docs/protocol.md).
 final_eval:
   checkpoint: last            # the official evaluate_offline_agent.py scored final_model.pt (the last epoch)
+  train_levels: split         # the official train env: all of [0, 200), whatever the data covered
+eval_action_selection: algorithm  # each algorithm's own rule, on one level too (degenerate runs are flagged)
 env:
   normalization: gen_dgrl     # the official utils/plot.py constants (jumper, leaper differ from Cobbe et al.)
   splits:

@@ -372,8 +372,9 @@ def check_store_game(datamodule: Any, cfg: DictConfig) -> None:
 
 
 def training_callbacks(cfg: DictConfig, out: Path) -> list:
-    """Callbacks every run has: preemption checkpoints, exact-resume RNG states, the NaN/inf-loss stop."""
-    from gendgrl.callbacks.finite_loss import StopOnNonFiniteLoss
+    """Callbacks every run has: preemption checkpoints, exact-resume RNG states, the NaN/inf-loss stop, the
+    loss-growth watch (results.json "loss_growth")."""
+    from gendgrl.callbacks.finite_loss import LossGrowth, StopOnNonFiniteLoss
     from gendgrl.callbacks.preemption import DEFAULT_SIGNALS, ExactResume, Preemption
 
     signals = cfg.get("preemption", {}).get("signals", DEFAULT_SIGNALS)
@@ -382,6 +383,7 @@ def training_callbacks(cfg: DictConfig, out: Path) -> list:
         Preemption(checkpoints, signals=list(signals or []), resume_hint=resume_command(cfg)),
         ExactResume(),
         StopOnNonFiniteLoss(str(checkpoints)),
+        LossGrowth(),
     ]
 
 

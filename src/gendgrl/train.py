@@ -18,7 +18,14 @@ from omegaconf import DictConfig, OmegaConf
 import gendgrl
 from gendgrl import config_checks, hardware, quiet, runs
 from gendgrl.envs import procgen
-from gendgrl.evaluation import evaluate_splits, generalization_gap, print_summary
+from gendgrl.evaluation import (
+    EvaluationPlanError,
+    apply_action_selection,
+    evaluate_splits,
+    evaluation_plan,
+    generalization_gap,
+    print_summary,
+)
 from gendgrl.runs import ConfigError
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path, seed_everything
 
@@ -106,6 +113,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     import torch
 
     from gendgrl.callbacks import preemption  # imports Lightning
+    from gendgrl.callbacks.finite_loss import LossGrowth
 
     quiet.lightning_logs_once()  # Lightning came after Hydra's logging: its lines print once, in train.log
     algo_cls = validate(cfg)
@@ -136,10 +144,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     datamodule = instantiate(cfg.dataset, batch_kind=algo_cls.batch_kind, _convert_="all")
     datamodule.check_available()  # before the model, the env or any data
+    plan = None  # how the run evaluates (Procgen): the action rule and the train split's levels
     if cfg.env.name == "procgen":
         datamodule.setup()  # converts a raw folder on first use; the store's game must be env.game
         runs.check_store_game(datamodule, cfg)
         config_checks.check_batch_size(datamodule, cfg)  # a warning when a batch is the whole selection
+        data_levels = [int(level) for level in datamodule.statistics()["per_level"]]
+        try:
+            plan = evaluation_plan(cfg, module_config(cfg).get("action_selection"), data_levels)
+        except EvaluationPlanError as err:
+            raise ConfigError(str(err)) from None
+        log.info("evaluation: actions by %s (%s)", plan["action_selection"], plan["action_selection_reason"])
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / "config_resolved.yaml", OmegaConf.to_yaml(cfg, resolve=True).encode())
@@ -147,6 +162,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     seed_everything(cfg.seed)
 
     module = instantiate(module_config(cfg), _convert_="all")
+    if plan is not None:
+        apply_action_selection(module, plan)  # validation and the final splits alike
     if hasattr(module, "configure_from_data"):
         datamodule.setup()
         module.configure_from_data(datamodule)
@@ -185,7 +202,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module.load_state_dict(state["state_dict"])
     signals = list(cfg.get("preemption", {}).get("signals", preemption.DEFAULT_SIGNALS) or [])
     with preemption.final_evaluation_signals(signals, out / "checkpoints", runs.resume_command(cfg)):
-        splits = evaluate_splits(module, cfg, list(cfg.final_eval.splits), cfg.final_eval.episodes)
+        train_levels = plan["train_levels"]["levels"] if plan and "train_levels" in plan else None
+        splits = evaluate_splits(
+            module, cfg, list(cfg.final_eval.splits), cfg.final_eval.episodes, train_levels=train_levels
+        )
 
     results = {
         "schema_version": 1,
@@ -211,6 +231,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         **_hardware_record(accelerator, precision, threads),
         "epochs_trained": trainer.current_epoch,
         "stopped_early": bool(getattr(trainer.early_stopping_callback, "stopped_epoch", 0)),
+        "loss_growth": next(c.record() for c in callbacks if isinstance(c, LossGrowth)),
+        **({"evaluation": plan} if plan is not None else {}),
         "splits": splits,
         "generalization_gap": generalization_gap(splits),
     }

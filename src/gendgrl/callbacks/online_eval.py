@@ -15,6 +15,7 @@ mismatch. To evaluate every N optimizer steps instead, set the DataModule's `ste
 
 from __future__ import annotations
 
+import logging
 from typing import Any, ClassVar
 
 import lightning as L
@@ -22,6 +23,8 @@ import numpy as np
 from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 
 from gendgrl.envs import procgen
+
+log = logging.getLogger(__name__)
 
 
 def _check_interval(every_n_epochs: int) -> int:
@@ -142,6 +145,7 @@ class OnlineEvaluation(PeriodicEvaluation):
         # Same levels at every evaluation (a fair comparison between epochs) unless asked otherwise.
         self.fixed_levels = fixed_levels
         self.progress = progress
+        self._warned_one_trajectory = False
 
     def rollouts(self, pl_module: L.LightningModule, epoch: int) -> procgen.EvalResult:
         # the module is on the training device here (a GPU where there is one): `act` runs the batched
@@ -162,6 +166,20 @@ class OnlineEvaluation(PeriodicEvaluation):
         )
 
     def evaluate(self, pl_module: L.LightningModule, epoch: int) -> dict[str, float]:
-        returns = self.rollouts(pl_module, epoch).returns
-        normalized = procgen.normalize(self.game, returns, self.normalization)
-        return {"val/return": float(np.mean(returns)), "val/normalized_return": float(np.mean(normalized))}
+        result = self.rollouts(pl_module, epoch)
+        normalized = procgen.normalize(self.game, result.returns, self.normalization)
+        if result.one_trajectory and not self._warned_one_trajectory:
+            self._warned_one_trajectory = True
+            log.warning(
+                "validation at epoch %d: its %d episodes were one trajectory, so the checkpoint is chosen on "
+                "one episode's return (eval_action_selection=sample gives a distribution)",
+                epoch,
+                len(result),
+            )
+        metrics = {
+            "val/return": float(np.mean(result.returns)),
+            "val/normalized_return": float(np.mean(normalized)),
+        }
+        if result.distinct_trajectories is not None:
+            metrics["val/distinct_trajectories"] = float(result.distinct_trajectories)
+        return metrics

@@ -13,6 +13,7 @@ Everything here sits directly on procgen's gym3 env (`procgen.ProcgenGym3Env`, p
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
@@ -380,10 +381,23 @@ class EvalResult:
     truncated: np.ndarray | None = None  # bool (K,): cut by max_episode_steps, not ended by the game
     game: str = ""
     split: str = ""
+    # (K,) str: a digest of each episode's level and action sequence. A level plays deterministically, so
+    # equal digests are the same trajectory: a deterministic policy on one level repeats one episode.
+    trajectories: list[str] | None = None
 
     def __post_init__(self):
         if self.truncated is None:
             self.truncated = np.zeros(len(self.returns), bool)
+
+    @property
+    def distinct_trajectories(self) -> int | None:
+        return None if self.trajectories is None else len(set(self.trajectories))
+
+    @property
+    def one_trajectory(self) -> bool:
+        """Several episodes that were all one trajectory: their spread is zero by construction, not a
+        sample, so no interval over them means anything."""
+        return len(self) > 1 and self.distinct_trajectories == 1
 
     @property
     def mean(self) -> float:
@@ -402,6 +416,15 @@ class EvalResult:
             "lengths": [int(n) for n in self.lengths],
             "levels": [int(lv) for lv in self.levels],
             "truncated": [bool(t) for t in self.truncated],
+            **(
+                {}
+                if self.trajectories is None
+                else {
+                    "trajectories": list(self.trajectories),
+                    "distinct_trajectories": self.distinct_trajectories,
+                    "one_trajectory": self.one_trajectory,
+                }
+            ),
         }
 
 
@@ -415,8 +438,10 @@ def evaluate(
     distribution_mode: str = "easy",
     max_episode_steps: int | None = None,
     progress: bool = False,
+    level_pool: Any = None,
 ) -> EvalResult:
-    """Exactly `episodes` complete episodes on levels `split.sample(episodes, np.random.default_rng(seed))`.
+    """Exactly `episodes` complete episodes on levels `split.sample(episodes, np.random.default_rng(seed))`,
+    or, given a `level_pool` (the split's levels a run's data covers), drawn from the pool by the same rng.
 
     Unlike the official protocol (one env, procgen-chosen levels, no seed) the levels are reproducible, and
     `num_envs` slots run side by side with one batched policy call per step. Every episode is played on its
@@ -429,7 +454,16 @@ def evaluate(
     check_game(game)
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    levels = split.sample(episodes, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    if level_pool is None:
+        levels = split.sample(episodes, rng)
+    else:
+        pool = np.asarray(level_pool, np.int64).reshape(-1)
+        if len(pool) == 0 or not split.contains(pool).all():
+            raise ValueError(
+                f"level_pool must be non-empty levels of split {split.name!r}, got {pool[:5]}..."
+            )
+        levels = rng.choice(pool, episodes)
     result = evaluate_levels(
         policy,
         game,
@@ -449,6 +483,7 @@ class _Slot:
 
     def __init__(self, index: int, level: int, game: str, distribution_mode: str):
         self.index = index  # position in the level list
+        self.level = int(level)
         # num_levels=1 pins the level; the in-episode dynamics depend only on the level seed, not rand_seed
         self.env = _make_gym3_env(game, 1, int(level), 1, distribution_mode, rand_seed=0, num_threads=0)
         _, obs, _ = self.env.observe()
@@ -456,6 +491,13 @@ class _Slot:
         self.ret = 0.0
         self.length = 0
         self.last_reward = 0.0
+        self.actions: list[int] = []
+
+    def trajectory_digest(self) -> str:
+        digest = hashlib.blake2b(digest_size=6)
+        digest.update(int(self.level).to_bytes(4, "little"))
+        digest.update(np.asarray(self.actions, np.uint8).tobytes())
+        return digest.hexdigest()
 
 
 def evaluate_levels(
@@ -498,6 +540,7 @@ def evaluate_levels(
     returns = np.zeros(k, np.float64)
     lengths = np.zeros(k, np.int64)
     truncated = np.zeros(k, bool)
+    trajectories = [""] * k
     next_index = 0
 
     def next_episode() -> _Slot | None:
@@ -534,18 +577,20 @@ def evaluate_levels(
                 rew, obs_i, first = slot.env.observe()
                 slot.ret += float(rew[0])
                 slot.length += 1
+                slot.actions.append(int(action))
                 cut = max_episode_steps is not None and slot.length >= max_episode_steps
                 if first[0] or cut:
                     returns[slot.index] = slot.ret
                     lengths[slot.index] = slot.length
                     truncated[slot.index] = not first[0]
+                    trajectories[slot.index] = slot.trajectory_digest()
                     slot.env.close()
                     slots[i] = next_episode()
                     bar.advance(task)
                 else:
                     slot.obs = obs_i["rgb"]
                     slot.last_reward = float(rew[0])
-    return EvalResult(returns, lengths, levels, truncated, game=game)
+    return EvalResult(returns, lengths, levels, truncated, game=game, trajectories=trajectories)
 
 
 # ----------------------------------------------------------------------------------------------------
