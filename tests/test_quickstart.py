@@ -71,7 +71,6 @@ def test_a_tiny_quickstart_writes_the_table_the_plot_and_every_episode(tmp_path,
         transitions=300,
         epochs=1,
         eval_episodes=3,
-        val_episodes=2,
         levels=(1, 3),
         threads=1,
     )

@@ -17,11 +17,14 @@ is faster.
    same amount of data, from few or from many levels. With little data and 10 epochs BC fits its levels, so
    the run on one level shows how little of that fit carries to new ones (docs/quickstart.md: the settings
    tried).
-3. BC trained offline on each through `gendgrl.train.train` (validation on levels [200, 250), best
-   checkpoint, sampled actions), evaluated on its own training levels and on test levels [250, 2^31).
+3. BC trained offline on each through `gendgrl.train.train` for `--epochs` epochs (sampled actions), the
+   final model evaluated on the training levels its data covers and on test levels [250, 2^31). No
+   checkpoint is selected on validation levels: with 16 validation episodes the choice of a 23-update
+   checkpoint made or broke the gap depending on the CPU's precision (docs/quickstart.md); the last model,
+   as the official code scored, takes the selection out of the result.
 4. A table of train return, test return and the generalization gap with 95% bootstrap intervals over
-   episodes, beside the PPO policy and a random policy on each run's training levels, and a plot
-   (`<out>/quickstart.png`); `<out>/quickstart.json` holds the numbers and every episode's return.
+   episodes, beside the PPO policy and a random policy on the same training levels as each BC run, and a
+   plot (`<out>/quickstart.png`); `<out>/quickstart.json` holds the numbers and every episode's return.
 """
 
 from __future__ import annotations
@@ -135,7 +138,6 @@ def run(
     transitions: int = 2_000,
     epochs: int = 10,
     eval_episodes: int = 100,
-    val_episodes: int = 16,
     seed: int = 0,
     threads: int | None = None,
     precision: str = "auto",
@@ -151,8 +153,7 @@ def run(
         raise QuickstartArgumentError(
             f"unknown precision {precision!r}; choose one of {', '.join(_PPO_PRECISION)}"
         )
-    for name, value in (("transitions", transitions), ("epochs", epochs), ("eval-episodes", eval_episodes),
-                        ("val-episodes", val_episodes)):  # fmt: skip
+    for name, value in (("transitions", transitions), ("epochs", epochs), ("eval-episodes", eval_episodes)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise QuickstartArgumentError(f"--{name} {value}: must be an integer >= 1")
     levels = tuple(int(n) for n in levels)
@@ -180,6 +181,7 @@ def run(
     )
     stage_seconds: dict[str, float] = {}
     runs: dict[int, dict[str, Any]] = {}
+    seen: dict[int, list[int]] = {}
     rows: list[dict[str, Any]] = []
     step = 1
     for n in levels:
@@ -218,8 +220,11 @@ def run(
             f"paths.output_dir={out / f'levels{n}' / 'bc'}",
             f"seed={seed}",
             f"trainer.max_epochs={epochs}",
-            f"callbacks.online_evaluation.episodes={val_episodes}",
-            f"callbacks.online_evaluation.num_envs={val_episodes}",
+            # the final model, no selection on validation levels (the module docstring says why)
+            "final_eval.checkpoint=last",
+            "~callbacks.online_evaluation",
+            "~callbacks.model_checkpoint",
+            "~callbacks.early_stopping",
             f"final_eval.episodes={eval_episodes}",
             "final_eval.num_envs=32",
             "final_eval.splits=[train,test]",
@@ -243,19 +248,24 @@ def run(
             "results": recorded_path(out / f"levels{n}" / "bc" / "results.json"),
         }
         splits = bc["splits"]
-        rows.append(_row(f"BC, {_levels(n)}", n, splits["train"]["returns"], splits["test"]["returns"], seed))
+        seen[n] = bc["evaluation"]["train_levels"]["levels"]  # the levels its data covers
+        row = _row(f"BC, {_levels(n)}", n, splits["train"]["returns"], splits["test"]["returns"], seed)
+        rows.append({**row, "train_levels_seen": len(seen[n])})
 
     mark = time.time()
-    # the baselines on each BC run's training levels: a few levels can be easier or harder than test levels
-    # for any policy, and their rows show how much of BC's gap is the levels themselves
+    # the baselines on each BC run's training levels (those its data covers): a few levels can be easier or
+    # harder than test levels for any policy; their rows show how much of BC's gap is the levels themselves
     behaviour = load_policy(checkpoint, game, precision=_PPO_PRECISION[precision], seed=seed)
     for name, policy in (("PPO behaviour (online)", behaviour), ("random policy", None)):
         policy = policy or procgen.RandomPolicy(seed)
         on_test = procgen.evaluate(policy, game, TEST_LEVELS, eval_episodes, num_envs=32, seed=seed + 1)
         for n in levels:
             split = procgen.LevelSplit("train", 0, n)
-            on_train = procgen.evaluate(policy, game, split, eval_episodes, num_envs=32, seed=seed)
-            rows.append(_row(name, n, on_train.returns, on_test.returns, seed))
+            on_train = procgen.evaluate(
+                policy, game, split, eval_episodes, num_envs=32, seed=seed, level_pool=seen[n]
+            )
+            row = _row(name, n, on_train.returns, on_test.returns, seed)
+            rows.append({**row, "train_levels_seen": len(seen[n])})
     stage_seconds["evaluate_baselines"] = time.time() - mark
 
     print(f"[{steps}/{steps}] results")
@@ -281,11 +291,16 @@ def run(
 
     atomic_write_json(out / "quickstart.json", summary)
     few, most = rows[levels.index(min(levels))], rows[levels.index(max(levels))]
-    apart = few["gap"][1] > most["gap"][2]
+    if len(levels) == 1:  # nothing to compare with
+        verdict = f"BC's gap from {_levels(levels[0])}: {_fmt(few['gap'])}"
+    else:
+        apart = few["gap"][1] > most["gap"][2]
+        verdict = (
+            f"BC's gap from {_levels(min(levels))}: {_fmt(few['gap'])}; from {_levels(max(levels))}: "
+            f"{_fmt(most['gap'])} ({'intervals apart' if apart else 'intervals overlap'})"
+        )
     print(
-        f"BC's gap from {_levels(min(levels))}: {_fmt(few['gap'])}; from {_levels(max(levels))}: "
-        f"{_fmt(most['gap'])} ({'intervals apart' if apart else 'intervals overlap'}). "
-        f"plot: {summary['plot']}; total {summary['seconds'] / 60:.1f} min "
+        f"{verdict}. plot: {summary['plot']}; total {summary['seconds'] / 60:.1f} min "
         f"({summary['cpu_seconds'] / 60:.1f} min of CPU time)"
     )
     return summary
@@ -304,15 +319,15 @@ def _print_table(game: str, rows: list[dict[str, Any]]) -> None:
     from rich.table import Table
 
     table = Table(
-        title=f"quickstart: {game}; train = the policy's training levels [0, N), test = levels [250, 2^31); "
-        "mean [95% bootstrap interval over episodes]"
+        title=f"quickstart: {game}; train = the levels of [0, N) that BC's data covers, test = levels "
+        "[250, 2^31); mean [95% bootstrap interval over episodes]"
     )
     for col in ("policy", "train levels", "train return", "test return", "gap (train - test)"):
         table.add_column(col)
     for row in rows:
         table.add_row(
             row["policy"],
-            f"[0, {row['train_levels']})",
+            f"[0, {row['train_levels']}): {row['train_levels_seen']} seen",
             _fmt(row["train"]),
             _fmt(row["test"]),
             _fmt(row["gap"]),
@@ -366,7 +381,7 @@ def main(argv: list[str] | None = None) -> None:
         default=2_000,
         help="dataset size, at least (the 32 running episodes then finish: ~6k on starpilot)",
     )
-    parser.add_argument("--epochs", type=int, default=10, help="BC epochs at most (the best on val is kept)")
+    parser.add_argument("--epochs", type=int, default=10, help="BC epochs (the final model is evaluated)")
     parser.add_argument(
         "--eval-episodes", type=int, default=100, help="episodes per split in the final table"
     )
