@@ -13,6 +13,7 @@ online_evaluation:
   distribution_mode: ${env.distribution_mode}
   normalization: ${env.normalization}
   max_episode_steps: ${env.max_episode_steps}
+  curve_path: ${paths.output_dir}/curve.json  # every evaluation: updates, time, returns (the learning curve)
 model_checkpoint:
   _target_: lightning.pytorch.callbacks.ModelCheckpoint
   dirpath: ${paths.output_dir}/checkpoints

@@ -284,6 +284,7 @@ def _hardware_record(
         "accelerator": accelerator.to_dict(),
         "precision": precision.to_dict(),
         "threads": threads.to_dict(),
+        "cpu": hardware.cpu_info().summary(),  # every number names its CPU kind and precision
     }
 
 

@@ -15,7 +15,10 @@ mismatch. To evaluate every N optimizer steps instead, set the DataModule's `ste
 
 from __future__ import annotations
 
+import json
 import logging
+import time
+from pathlib import Path
 from typing import Any, ClassVar
 
 import lightning as L
@@ -23,6 +26,7 @@ import numpy as np
 from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 
 from gendgrl.envs import procgen
+from gendgrl.utils import atomic_write_json
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +84,12 @@ class PeriodicEvaluation(L.Callback):
             pl_module.log(name, value, on_epoch=True, prog_bar=name == self.prog_bar_metric, batch_size=1)
 
 
+def _batches_done(pl_module: L.LightningModule) -> int | None:
+    if pl_module._trainer is None:
+        return None
+    return int(pl_module.trainer.fit_loop.epoch_loop.batch_progress.total.completed)
+
+
 def _monitor_interval(callback: L.Callback) -> int | None:
     """Every how many epochs a ModelCheckpoint / EarlyStopping reads its monitor (None: unknown)."""
     if isinstance(callback, EvaluationEarlyStopping):
@@ -131,6 +141,7 @@ class OnlineEvaluation(PeriodicEvaluation):
         max_episode_steps: int | None = None,
         fixed_levels: bool = True,
         progress: bool = False,
+        curve_path: str | None = None,
     ):
         super().__init__(every_n_epochs)
         procgen.check_game(game)
@@ -145,6 +156,9 @@ class OnlineEvaluation(PeriodicEvaluation):
         # Same levels at every evaluation (a fair comparison between epochs) unless asked otherwise.
         self.fixed_levels = fixed_levels
         self.progress = progress
+        # every evaluation's record (the learning curve), rewritten atomically after each: a resumed run
+        # replaces the epochs it evaluates again
+        self.curve_path = Path(curve_path) if curve_path else None
         self._warned_one_trajectory = False
 
     def rollouts(self, pl_module: L.LightningModule, epoch: int) -> procgen.EvalResult:
@@ -166,7 +180,9 @@ class OnlineEvaluation(PeriodicEvaluation):
         )
 
     def evaluate(self, pl_module: L.LightningModule, epoch: int) -> dict[str, float]:
+        started = time.time()
         result = self.rollouts(pl_module, epoch)
+        self._eval_seconds = time.time() - started
         normalized = procgen.normalize(self.game, result.returns, self.normalization)
         if result.one_trajectory and not self._warned_one_trajectory:
             self._warned_one_trajectory = True
@@ -182,4 +198,28 @@ class OnlineEvaluation(PeriodicEvaluation):
         }
         if result.distinct_trajectories is not None:
             metrics["val/distinct_trajectories"] = float(result.distinct_trajectories)
+        if self.curve_path is not None:
+            self._record(pl_module, epoch, result, metrics)
         return metrics
+
+    def _record(self, pl_module: L.LightningModule, epoch: int, result: procgen.EvalResult, metrics) -> None:
+        points = []
+        if self.curve_path.is_file():
+            points = [p for p in json.loads(self.curve_path.read_text())["points"] if p["epoch"] != epoch]
+        points.append(
+            {
+                "epoch": epoch,
+                # batches trained on when this evaluation ran (global_step would count each of IQL's 4
+                # optimizers)
+                "updates": _batches_done(pl_module),
+                "time": time.time(),
+                "eval_seconds": self._eval_seconds,  # of the wall time since the last point: the rest trained
+                "return": metrics["val/return"],
+                "normalized_return": metrics["val/normalized_return"],
+                "returns": [float(r) for r in result.returns],
+                "distinct_trajectories": result.distinct_trajectories,
+            }
+        )
+        points.sort(key=lambda p: p["epoch"])
+        split = {"name": self.split.name, "start": self.split.start, "stop": self.split.stop}
+        atomic_write_json(self.curve_path, {"game": self.game, "split": split, "points": points})
