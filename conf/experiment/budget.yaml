@@ -45,6 +45,6 @@ hydra:
     dir: multirun/budget
     subdir: ${algo.name}/seed${seed}
   sweeper:
-    params:
-      algo: bc,bct,dt,bcq,cql,iql
+    params:  # seed-major: a partly run study has every algorithm's first seeds first
       seed: 0,1,2
+      algo: bc,cql,iql,bcq,bct,dt
