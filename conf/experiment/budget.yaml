@@ -8,7 +8,7 @@
 # official rule counted in updates: CQL and BCQ copy every 1000, IQL every 100).
 #   python train.py -m experiment=budget hydra/launcher=local    # all 18 runs, 2 at a time; again = resume
 #   python train.py experiment=budget algo=cql seed=1             # one run
-#   python -m benchmarks.learning_curves multirun/budget --out docs/results/budget   # figure, data, table
+#   python -m gendgrl.report.curves multirun/budget --out docs/results/budget --copy-runs   # figure, data, table
 defaults:
   - override /dataset: procgen_budget
 env:

@@ -271,6 +271,8 @@ def run(
     print(f"[{steps}/{steps}] results")
     summary = {
         "game": game,
+        "seed": seed,
+        "levels": list(levels),
         "checkpoint": recorded_path(checkpoint),
         "transitions_per_run": transitions,
         "epochs": epochs,
