@@ -145,7 +145,7 @@ def test_a_full_disk_mid_convert_names_the_folder_and_a_rerun_resumes(raw, tmp_p
     monkeypatch.setattr(convert_mod._NpyAppender, "append", real_append)
     store = convert_episodes(raw, store_dir, checkpoint_every=1)  # resumes after episode 2
     assert store.num_episodes == 4
-    assert verify_store(store_dir)["files"] == 7  # the resumed checksums cover the rows from before
+    assert verify_store(store_dir)["files"] == 8  # the resumed checksums cover the rows from before
 
 
 # ---------------------------------------------------------------------------------------------- checksums
@@ -355,8 +355,10 @@ def test_verify_refuses_a_changed_array_header(raw, tmp_path):
     at = data.index(b"'<f4'")
     data[at + 1 : at + 2] = b">"
     path.write_bytes(bytes(data))
-    with pytest.raises(StoreError, match=r"rewards\.npy holds >f4, the format says float32"):
+    with pytest.raises(StoreError, match=r"rewards\.npy does not match the checksum"):  # headers covered
         verify_store(store_dir)
+    with pytest.raises(StoreError, match=r"rewards\.npy holds >f4, the format says float32"):
+        EpisodeStore.open(store_dir)  # and opening checks the format's dtypes
     assert cli.main(["verify", str(store_dir)]) == 2
 
 

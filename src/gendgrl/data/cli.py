@@ -4,7 +4,8 @@ gendgrl-dataset convert SRC_DIR STORE_DIR [--skip-bad] [--overwrite]
 gendgrl-dataset convert --format webshop SRC.jsonl STORE_DIR [...]   (gendgrl.data.webshop_cli)
 gendgrl-dataset info STORE_DIR [--levels] [--json] [--verify]
 gendgrl-dataset verify STORE_DIR      (exit 0: the files match the checksums recorded at conversion;
-                                       2: damaged, named with the rebuild command; 1: no checksums recorded)
+                                       2: damaged, named with the rebuild command, or a checksums block
+                                       that does not list every file; 1: no checksums recorded)
 """
 
 from __future__ import annotations
@@ -67,7 +68,21 @@ def _verify(store_dir: str, console: Console) -> int:
         f"({report['algorithm']}, {report['bytes'] / 1e9:.2f} GB read in {report['seconds']:.1f} s)",
         soft_wrap=True,
     )
+    if not report["whole"]:
+        Console(stderr=True).print(
+            "note: this store was built before checksums covered the .npy headers and meta.json: those were "
+            "checked for consistency only, and training refuses it; rebuild it with convert --overwrite",
+            markup=False, highlight=False, soft_wrap=True,
+        )  # fmt: skip
     return 0
+
+
+def _checksums_line(meta: dict) -> str:
+    recorded = meta.get("checksums")
+    if not recorded:
+        return "none (built before stores recorded them: rebuild with convert --overwrite to add them)"
+    algorithm = recorded.get("algorithm") if isinstance(recorded, dict) else None
+    return f"{algorithm}, recorded at conversion (check: --verify)"
 
 
 def _convert(args: argparse.Namespace, console: Console) -> int:
@@ -118,9 +133,7 @@ def _info(args: argparse.Namespace, console: Console) -> int:
         ),
         "skipped files at conversion": str(stats["num_skipped"]),
         "source": str(store.meta.get("source_dir")),
-        "checksums": f"{store.meta['checksums']['algorithm']}, recorded at conversion (check: --verify)"
-        if store.meta.get("checksums")
-        else "none (built before stores recorded them: rebuild with convert --overwrite to add them)",
+        "checksums": _checksums_line(store.meta),
     }
     for key, value in rows.items():
         summary.add_row(key, value)

@@ -30,12 +30,16 @@ from gendgrl.data.store import (
     FRAME_SHAPE,
     PROCGEN_GAMES,
     TRANSITION_ARRAYS,
+    WHOLE_FILES,
     EpisodeStore,
     StoreError,
     _temp_folder,
     file_checksum,
     is_store,
+    meta_checksum,
     new_checksum,
+    npy_checksum,
+    npy_header_bytes,
 )
 from gendgrl.utils import atomic_write_json
 
@@ -177,7 +181,8 @@ class _StoreWriter:
         checksums = {}
         for name, appender in self.appenders.items():
             appender.finish()
-            checksums[f"{name}.npy"] = appender.hasher.hexdigest()
+            header = npy_header_bytes(appender.path)  # as finish() left it: the final shape
+            checksums[f"{name}.npy"] = npy_checksum(header, appender.hasher.hexdigest())
         np.savez(
             self.folder / "episodes.npz",
             start=np.asarray(self.table["start"], dtype=np.int64),
@@ -195,9 +200,10 @@ class _StoreWriter:
             "frame_shape": list(self.frame_shape),
             "frame_dtype": "uint8",
             "created": datetime.now(UTC).isoformat(timespec="seconds"),
-            # .npy files: their data bytes after the header; gendgrl-dataset verify checks them
-            "checksums": {"algorithm": CHECKSUM_ALGORITHM, "files": checksums},
         }
+        checksums["meta.json"] = meta_checksum(meta)  # of everything above, so an edited game is damage
+        # every file whole (a .npy's header too); gendgrl-dataset verify reads them all again
+        meta["checksums"] = {"algorithm": CHECKSUM_ALGORITHM, "covers": WHOLE_FILES, "files": checksums}
         atomic_write_json(self.folder / "meta.json", meta)
 
     def close(self) -> None:

@@ -341,7 +341,9 @@ class OfflineDataModule(L.LightningDataModule):
         if self.store is not None:
             return
         self.prepare_data()
-        self.store = store_lib.EpisodeStore.open(self.store_dir, in_memory=self.in_memory)
+        store = store_lib.EpisodeStore.open(self.store_dir, in_memory=self.in_memory)
+        store_lib.check_recorded(store)  # checksums present, headers, sizes and meta.json as recorded
+        self.store = store
         self.selection = self.store.select(seed=self.seed, **self.selection_config)
 
     def make_sampler(self):

@@ -111,30 +111,96 @@ def file_checksum(path: str | os.PathLike, offset: int = 0, algorithm: str = CHE
     return hasher.hexdigest()
 
 
-def stored_checksum(path: Path, algorithm: str = CHECKSUM_ALGORITHM) -> str:
-    """The checksum conversion records for one file of a store: a .npy's data bytes, any other file whole."""
-    return file_checksum(path, npy_data_offset(path) if path.suffix == ".npy" else 0, algorithm)
+STORE_FILES = (*(f"{name}.npy" for name in ("frames", *TRANSITION_ARRAYS)), "episodes.npz", "meta.json")
+# what a checksums block covers; blocks written before it was recorded cover .npy data bytes only
+WHOLE_FILES = "whole-files"
 
 
-def verify_store(path: str | os.PathLike) -> dict:
-    """Read every file of a store again and compare it with the checksums recorded at conversion.
+def npy_header_bytes(path: Path) -> bytes:
+    """The magic and header of a .npy file (everything before its data)."""
+    offset = npy_data_offset(path)
+    with open(path, "rb") as f:
+        return f.read(offset)
 
-    Returns ``{"algorithm", "files", "bytes", "seconds"}``. Raises :class:`StoreError` naming every file
-    that differs (and the rebuild command), :class:`StoreNotVerifiable` for a store without checksums.
-    """
-    store = EpisodeStore.open(path)  # shapes, row counts and value ranges first
-    path, meta = store.path, store.meta
+
+def npy_checksum(header: bytes, data_digest: str, algorithm: str = CHECKSUM_ALGORITHM) -> str:
+    """A .npy file's checksum: of its header bytes, joined to the checksum of its data bytes. Covers every
+    byte of the file, and conversion can compute it from the data checksum it streams while writing."""
+    hasher = new_checksum(algorithm)
+    hasher.update(header)
+    return f"{hasher.hexdigest()}+{data_digest}"
+
+
+def meta_checksum(meta: dict, algorithm: str = CHECKSUM_ALGORITHM) -> str:
+    """meta.json's checksum: of its contents without the checksums block (which cannot hold its own)."""
+    hasher = new_checksum(algorithm)
+    content = {key: value for key, value in meta.items() if key != "checksums"}
+    hasher.update(json.dumps(content, sort_keys=True).encode())
+    return hasher.hexdigest()
+
+
+def stored_checksum(path: Path, algorithm: str = CHECKSUM_ALGORITHM, covers: str = WHOLE_FILES) -> str:
+    """The checksum conversion records for one file of a store (see :func:`npy_checksum`, `meta_checksum`;
+    other files whole). ``covers`` other than WHOLE_FILES: the older data-bytes-only checksum of a .npy."""
+    if path.name == "meta.json":
+        return meta_checksum(json.loads(path.read_text()), algorithm)
+    if path.suffix != ".npy":
+        return file_checksum(path, 0, algorithm)
+    offset = npy_data_offset(path)
+    data = file_checksum(path, offset, algorithm)
+    if covers != WHOLE_FILES:
+        return data
+    with open(path, "rb") as f:
+        return npy_checksum(f.read(offset), data, algorithm)
+
+
+def recorded_checksums(path: Path, meta: dict) -> dict:
+    """The checksums block of a store's meta.json, checked for shape and completeness (a block that does
+    not list every file of the store is damage: removing entries must not make a store verify)."""
     recorded = meta.get("checksums")
     if not recorded:
         raise StoreNotVerifiable(
             f"{path} records no checksums (it was built before stores recorded them), so its contents "
             f"cannot be verified; rebuild it to record them: {_rebuild_command(path, meta)}"
         )
+    files = recorded.get("files") if isinstance(recorded, dict) else None
+    if (
+        not isinstance(files, dict)
+        or not isinstance(recorded.get("algorithm"), str)
+        or not all(isinstance(v, str) for v in files.values())
+    ):
+        raise StoreError(
+            f'{path}/meta.json: its checksums block is malformed (it must be {{"algorithm": str, '
+            f'"files": {{file name: checksum}}}}); {_rebuild_hint(path, meta)}'
+        )
+    new_checksum(recorded["algorithm"])  # an unknown algorithm: one line saying so
+    expected = STORE_FILES if recorded.get("covers") == WHOLE_FILES else STORE_FILES[:-1]
+    missing = [name for name in expected if name not in files]
+    unknown = sorted(set(files) - set(expected))
+    if missing or unknown:
+        found = (("lists no checksum for", missing), ("lists files a store has not:", unknown))
+        what = "; ".join(f"{label} {', '.join(names)}" for label, names in found if names)
+        raise StoreError(f"{path}/meta.json: its checksums block {what}; {_rebuild_hint(path, meta)}")
+    return recorded
+
+
+def verify_store(path: str | os.PathLike) -> dict:
+    """Read every file of a store again and compare it with the checksums recorded at conversion.
+
+    Returns ``{"algorithm", "files", "bytes", "seconds", "whole"}`` (``whole``: False for a store whose
+    checksums cover the .npy data bytes only, written before they covered headers and meta.json). Raises
+    :class:`StoreError` naming every file that differs (and the rebuild command), or a checksums block that
+    does not list every file; :class:`StoreNotVerifiable` for a store without checksums.
+    """
+    path = Path(path)
+    meta = _read_meta(path)
+    recorded = recorded_checksums(path, meta)  # before opening: a damaged header must be named, not parsed
+    covers = recorded.get("covers")
     started, total, damaged = time.perf_counter(), 0, []
     for name, expected in recorded["files"].items():
         file = path / name
         try:
-            actual = stored_checksum(file, recorded["algorithm"])
+            actual = stored_checksum(file, recorded["algorithm"], covers)
             total += file.stat().st_size
         except (OSError, ValueError) as exc:
             damaged.append(f"{name} ({type(exc).__name__}: {exc})")
@@ -147,12 +213,60 @@ def verify_store(path: str | os.PathLike) -> dict:
             f"recorded when the store was built (changed or damaged on disk); rebuild the store with "
             f"{_rebuild_command(path, meta)}"
         )
+    EpisodeStore.open(path)  # shapes, row counts and value ranges (old stores: what the checksums miss)
     return {
         "algorithm": recorded["algorithm"],
         "files": len(recorded["files"]),
         "bytes": total,
         "seconds": time.perf_counter() - started,
+        "whole": covers == WHOLE_FILES,
     }
+
+
+def check_recorded(store: EpisodeStore) -> None:
+    """The cheap part of :func:`verify_store`, for every training run (reads kilobytes, not the frames):
+    the store records checksums of every file, each .npy's header and size are the recorded ones, and
+    meta.json and episodes.npz match theirs. The message suggests `verify` for the full read."""
+    path, meta = store.path, store.meta
+    full = f"`gendgrl-dataset verify {path}` reads every file to name all damage"
+    try:
+        recorded = recorded_checksums(path, meta)
+    except StoreNotVerifiable:
+        raise StoreError(
+            f"{path} records no checksums (built before stores recorded them), so training cannot tell a "
+            f"damaged store from a good one; rebuild it: {_rebuild_command(path, meta)}"
+        ) from None
+    except StoreError as exc:
+        raise StoreError(f"{exc} ({full})") from None
+    if recorded.get("covers") != WHOLE_FILES:
+        raise StoreError(
+            f"{path} records checksums of the array data only (built before they covered the .npy headers "
+            f"and meta.json), so its headers and meta.json cannot be checked; rebuild it: "
+            f"{_rebuild_command(path, meta)}"
+        )
+    algorithm, files, damaged = recorded["algorithm"], recorded["files"], []
+    for name in files:
+        file = path / name
+        try:
+            if name.endswith(".npy"):
+                header = npy_header_bytes(file)
+                digest = files[name]
+                if npy_checksum(header, digest.split("+", 1)[-1], algorithm) != digest:
+                    damaged.append(f"{name} (header)")
+                    continue
+                array = getattr(store, name[: -len(".npy")])
+                if file.stat().st_size != len(header) + array.nbytes:
+                    damaged.append(f"{name} (size)")
+            elif stored_checksum(file, algorithm) != files[name]:
+                damaged.append(name)
+        except (OSError, ValueError) as exc:
+            damaged.append(f"{name} ({type(exc).__name__}: {exc})")
+    if damaged:
+        raise StoreError(
+            f"{path}: {', '.join(damaged)} {'does' if len(damaged) == 1 else 'do'} not match what was "
+            f"recorded when the store was built (changed or damaged on disk); {full}, then rebuild it with "
+            f"{_rebuild_command(path, meta)}"
+        )
 
 
 def _temp_folder(store_dir: Path) -> Path:
@@ -183,6 +297,11 @@ def _check_consistent(path: Path, meta: dict, arrays: dict, episodes: EpisodeTab
                 f"{path / name}.npy holds {array.dtype}, the format says {np.dtype(expected[name])}; "
                 f"{_rebuild_hint(path, meta)}"
             )
+        if not array.flags.c_contiguous and array.size > 1:  # a flipped fortran_order: scrambled frames
+            raise StoreError(
+                f"{path / name}.npy is Fortran-ordered (its header was changed: stores are written "
+                f"C-ordered); {_rebuild_hint(path, meta)}"
+            )
         if len(array) != n:
             raise StoreError(
                 f"{path / name}.npy has {len(array)} rows, meta.json says {n}; {_rebuild_hint(path, meta)}"
@@ -206,6 +325,34 @@ def _check_consistent(path: Path, meta: dict, arrays: dict, episodes: EpisodeTab
             f"{path} holds actions outside Procgen's 0..{NUM_ACTIONS - 1} "
             f"({int(actions.min())}..{int(actions.max())}); {_rebuild_hint(path, meta)}"
         )
+
+
+def _read_meta(path: Path) -> dict:
+    """A store's meta.json, as a dict, or a StoreError saying what the folder is instead."""
+    meta_path = path / "meta.json"
+    if not meta_path.exists():
+        hint = " (an interrupted conversion; rerun it to resume)" if _temp_folder(path).exists() else ""
+        if path.suffix == ".jsonl" and path.is_file():  # a WebShop episode file, not a store
+            raise StoreError(
+                f"{path} is a WebShop episode file, not a store. Convert it with "
+                f"`gendgrl-dataset convert --format webshop {path} STORE_DIR`, then `info STORE_DIR`"
+            )
+        raise StoreError(
+            f"{path} is not an episode store: no meta.json{hint}. Create one with "
+            f"`gendgrl-dataset convert SRC_DIR {path}`"
+        )
+    try:
+        meta = json.loads(meta_path.read_text())
+        if not isinstance(meta, dict):
+            raise ValueError(f"a JSON {type(meta).__name__}, not an object")
+    except (OSError, ValueError) as exc:
+        raise StoreError(f"{meta_path} is corrupt ({exc}); {_rebuild_hint(path, None)}") from None
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise StoreError(
+            f"{path} has store format {meta.get('format_version')}, this gendgrl reads {FORMAT_VERSION}; "
+            "convert the episode files again"
+        )
+    return meta
 
 
 @dataclass(frozen=True)
@@ -237,29 +384,7 @@ class EpisodeStore:
     def open(cls, path: str | os.PathLike, in_memory: bool = False) -> EpisodeStore:
         """Open a store; ``in_memory=True`` reads all arrays into RAM (12.3 GB per 1M transitions)."""
         path = Path(path)
-        meta_path = path / "meta.json"
-        if not meta_path.exists():
-            hint = " (an interrupted conversion; rerun it to resume)" if _temp_folder(path).exists() else ""
-            if path.suffix == ".jsonl" and path.is_file():  # a WebShop episode file, not a store
-                raise StoreError(
-                    f"{path} is a WebShop episode file, not a store. Convert it with "
-                    f"`gendgrl-dataset convert --format webshop {path} STORE_DIR`, then `info STORE_DIR`"
-                )
-            raise StoreError(
-                f"{path} is not an episode store: no meta.json{hint}. Create one with "
-                f"`gendgrl-dataset convert SRC_DIR {path}`"
-            )
-        try:
-            meta = json.loads(meta_path.read_text())
-            if not isinstance(meta, dict):
-                raise ValueError(f"a JSON {type(meta).__name__}, not an object")
-        except (OSError, ValueError) as exc:
-            raise StoreError(f"{meta_path} is corrupt ({exc}); {_rebuild_hint(path, None)}") from None
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise StoreError(
-                f"{path} has store format {meta.get('format_version')}, this gendgrl reads {FORMAT_VERSION}; "
-                "convert the episode files again"
-            )
+        meta = _read_meta(path)
         mode = None if in_memory else "r"
         arrays = {}
         for name in ("frames", *TRANSITION_ARRAYS):
