@@ -276,7 +276,7 @@ def _list_episode_files(src_dir: Path, skip_bad: bool) -> tuple[list[os.DirEntry
     if not src_dir.is_dir():
         raise StoreError(f"source folder {src_dir} does not exist or is not a folder")
     with os.scandir(src_dir) as it:
-        entries = [e for e in it if e.name.endswith(EPISODE_SUFFIXES) and not e.name.startswith(".")]
+        entries = [e for e in it if _suffix(e.name) in EPISODE_SUFFIXES and not e.name.startswith(".")]
     files, left_out = [], []
     for entry in sorted(entries, key=lambda e: e.name):
         if entry.is_file():
@@ -293,10 +293,10 @@ def _list_episode_files(src_dir: Path, skip_bad: bool) -> tuple[list[os.DirEntry
         if not skip_bad:
             raise error
         left_out.append({"file": entry.name, "reason": str(error)})
-    npz_stems = {e.name[: -len(".npz")] for e in files if e.name.endswith(".npz")}
-    for entry in [e for e in files if e.name.endswith(".npy") and e.name[: -len(".npy")] in npz_stems]:
+    npz_names = {e.name[:-4]: e.name for e in files if _suffix(e.name) == ".npz"}
+    for entry in [e for e in files if _suffix(e.name) == ".npy" and e.name[:-4] in npz_names]:
         files.remove(entry)
-        twin = entry.name[: -len(".npy")] + ".npz"
+        twin = npz_names[entry.name[:-4]]
         left_out.append(
             {"file": entry.name, "reason": f"the same episode as {twin} (converted once, from the .npz)"}
         )
@@ -311,6 +311,20 @@ def _list_episode_files(src_dir: Path, skip_bad: bool) -> tuple[list[os.DirEntry
     return files, left_out
 
 
+def _suffix(name: str) -> str:
+    """An episode file's type, case ignored (`.NPZ` from a case-insensitive file system is an `.npz`)."""
+    return os.path.splitext(name)[1].lower()
+
+
+def _episode_digest(episode: dict) -> str:
+    """What makes two files one episode: the same frames, actions and rewards (names aside; names alone
+    cannot tell, as the paper's (timestamp, index) pairs need not be unique across collectors)."""
+    hasher = new_checksum()
+    for key in ("observations", "actions", "rewards", "dones"):
+        hasher.update(np.ascontiguousarray(episode[key]).data)
+    return hasher.hexdigest()
+
+
 def convert_episodes(
     src_dir: str | os.PathLike,
     store_dir: str | os.PathLike,
@@ -319,6 +333,7 @@ def convert_episodes(
     progress: Callable[[int, int], None] | None = None,
     checkpoint_every: int = 1000,
     exist_ok: bool = False,
+    recipe: dict | None = None,
 ) -> EpisodeStore:
     """Convert a folder of episode files (non-recursive) into a store at `store_dir`; returns it opened.
 
@@ -337,7 +352,8 @@ def convert_episodes(
     same conversion resumes from its last progress marker (written every `checkpoint_every` files or 256 MB
     of frames); a changed source folder restarts it. Every array is checksummed as it is written
     (``meta["checksums"]``, see `gendgrl.data.store`). `progress(files_done, files_total)` is called after
-    each file.
+    each file. `recipe` (what a first-use build was made from, e.g. ``{"synthetic": {...}}``) is recorded as
+    ``meta["recipe"]``, so a store made by another recipe can be told apart.
     """
     src_dir, store_dir = Path(src_dir), Path(store_dir)
     if not (exist_ok and is_store(store_dir)):
@@ -347,10 +363,10 @@ def convert_episodes(
         if exist_ok and not overwrite and is_store(store_dir):
             return EpisodeStore.open(store_dir)  # built meanwhile by another process
         _check_destination(store_dir, overwrite, src_dir)
-        return _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every)
+        return _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every, recipe)
 
 
-def _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every) -> EpisodeStore:
+def _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every, recipe) -> EpisodeStore:
     """The body of :func:`convert_episodes`, run under the store's lock."""
 
     # 1. Cheap pass over names: parse all of them before touching the destination.
@@ -396,7 +412,7 @@ def _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every
         shutil.rmtree(temp, ignore_errors=True)
         temp.mkdir(parents=True)
         state = {"fingerprint": fingerprint, "files_done": 0, "skipped": skipped, "writer": None}
-
+    digests: dict[str, str] = dict(state.get("digests") or {})  # episode contents -> first file
     writer = _StoreWriter(temp, capacity, state["writer"])
     skipped = state["skipped"]
     start = state["files_done"]
@@ -434,6 +450,15 @@ def _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every
                         f"the name says return {name_return:g} but the rewards sum to {total:.4g}; the name "
                         "or the contents are wrong: re-extract the file or skip bad files (--skip-bad)",
                     )
+                digest = _episode_digest(episode)
+                if digest in digests:
+                    raise EpisodeFormatError(
+                        path,
+                        f"holds the same episode as {digests[digest]} (identical frames, actions and "
+                        "rewards): one episode stored under two names; remove one of them, or skip bad "
+                        "files (--skip-bad keeps the first)",
+                    )
+                digests[digest] = file_name
             except EpisodeError as exc:
                 if not skip_bad:
                     raise
@@ -444,7 +469,8 @@ def _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every
             if progress is not None:
                 progress(done + 1, len(plan))
             if (done + 1 - start) % checkpoint_every == 0 or bytes_since_marker >= _CHECKPOINT_BYTES:
-                marker = {"fingerprint": fingerprint, "files_done": done + 1, "skipped": skipped}
+                marker = {"fingerprint": fingerprint, "files_done": done + 1, "skipped": skipped,
+                          "digests": digests}  # fmt: skip
                 atomic_write_json(temp / "progress.json", marker | {"writer": writer.state()})
                 bytes_since_marker = 0
         if writer.rows == 0:
@@ -457,6 +483,7 @@ def _convert(src_dir, store_dir, skip_bad, overwrite, progress, checkpoint_every
                 "source_dir": str(src_dir.resolve()),
                 "num_skipped": len(skipped),
                 "skipped": skipped,
+                **({"recipe": recipe} if recipe is not None else {}),
             }
         )
     except (EpisodeError, StoreError):

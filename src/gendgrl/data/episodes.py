@@ -81,7 +81,7 @@ class EpisodeName:
 
 def _strip_suffix(name: str) -> str:
     for suffix in EPISODE_SUFFIXES:
-        if name.endswith(suffix):
+        if name.lower().endswith(suffix):  # .NPZ too (archives made on case-insensitive file systems)
             return name[: -len(suffix)]
     return name
 
@@ -105,6 +105,10 @@ def parse_episode_name(name: str | os.PathLike) -> EpisodeName:
         ) from None
     if index < 0 or length < 0 or level < 0 or not math.isfinite(ret):
         raise EpisodeNameError(name, f"negative index/length/level or non-finite return: {_NAME_HINT}")
+    from gendgrl.envs.procgen import MAX_LEVEL  # (imports gymnasium: only where names are parsed)
+
+    if level >= MAX_LEVEL:  # Procgen's level seeds are int32: no such level can have been played
+        raise EpisodeNameError(name, f"level {level} is outside Procgen's [0, {MAX_LEVEL}): {_NAME_HINT}")
     return EpisodeName(timestamp, index, length, level, ret)
 
 
@@ -125,7 +129,7 @@ def format_episode_name(
 
 def _read_raw(path: Path, allow_pickle: bool) -> dict:
     """np.load the file into a plain dict of arrays, turning every read failure into EpisodeFormatError."""
-    suffix = path.suffix
+    suffix = path.suffix.lower()
     if suffix not in EPISODE_SUFFIXES:
         raise EpisodeFormatError(
             path, f"unknown episode file type {suffix!r}; expected one of {EPISODE_SUFFIXES}"

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,10 +19,13 @@ import lightning as L
 
 from gendgrl.data import store as store_lib
 from gendgrl.data.convert import convert_episodes
+from gendgrl.data.episodes import EPISODE_SUFFIXES
 from gendgrl.data.locking import store_lock
 from gendgrl.data.sampler import TransitionSampler
 from gendgrl.data.transfer import move_batch
 from gendgrl.utils import atomic_write_json
+
+log = logging.getLogger(__name__)
 
 
 class DatasetNotFoundError(FileNotFoundError):
@@ -37,6 +42,28 @@ def _synthetic_args(spec: dict[str, Any]) -> dict[str, Any]:
     if isinstance(levels, dict):
         args["levels"] = list(range(int(levels["start"]), int(levels["stop"])))
     return args
+
+
+def synthetic_recipe(spec: dict[str, Any]) -> dict[str, Any]:
+    """`dataset.synthetic` as a store records it (JSON types, sorted keys), to compare with the config."""
+    return json.loads(json.dumps(dict(spec), sort_keys=True, default=list))
+
+
+def _synthetic_marker(raw_dir: Path) -> Path:
+    return raw_dir.with_name(f"{raw_dir.name}.synthetic.json")
+
+
+def _check_generated_only(raw_dir: Path) -> None:
+    """Regenerating replaces `raw_dir`: only a folder of episode files (what this builds) may go."""
+    if not raw_dir.exists():
+        return
+    others = [p.name for p in raw_dir.iterdir() if not p.name.lower().endswith(EPISODE_SUFFIXES)]
+    if not raw_dir.is_dir() or others:
+        raise store_lib.StoreError(
+            f"the synthetic dataset's raw_dir {raw_dir} holds files that are not generated episodes "
+            f"({', '.join(others[:3]) or 'it is a file'}); regenerating it would delete them: point "
+            "dataset.raw_dir at another folder, or move them"
+        )
 
 
 def collect_command(spec: dict[str, Any], raw_dir: Path, store_dir: Path, log_dir: Path) -> list[str]:
@@ -293,7 +320,7 @@ class OfflineDataModule(L.LightningDataModule):
 
     def prepare_data(self) -> None:
         self.check_available()
-        if store_lib.is_store(self.store_dir):
+        if store_lib.is_store(self.store_dir) and (not self.synthetic or self._synthetic_store_current()):
             return
         # parallel first use (every job of a sweep): one process builds under the store's lock, the
         # others wait and then open what it published
@@ -331,11 +358,59 @@ class OfflineDataModule(L.LightningDataModule):
                     manifest_path(partial).replace(manifest_path(self.raw_dir))
                 atomic_write_json(_fingerprint_path(self.raw_dir), collect_fingerprint(self.collect))
                 partial.rename(self.raw_dir)
-            if self.synthetic and not store_lib.is_store(self.store_dir) and not _has_files(self.raw_dir):
-                from gendgrl.data.synthetic import write_synthetic_episodes
-
-                write_synthetic_episodes(self.raw_dir, **_synthetic_args(self.synthetic))
+            if self.synthetic:
+                self._build_synthetic()  # (or find it built meanwhile by another process)
+                return
             convert_episodes(self.raw_dir, self.store_dir, skip_bad=self.skip_bad, exist_ok=True)
+
+    # A synthetic dataset is rebuilt when `dataset.synthetic` changes (rather than refused): it is generated
+    # data, so a new recipe is what asking for it means, and nothing of value is replaced.
+    def _synthetic_store_current(self) -> bool:
+        """The store was built from `dataset.synthetic` as it is now; else log what differs."""
+        try:
+            recorded = json.loads((self.store_dir / "meta.json").read_text()).get("recipe")
+        except (OSError, ValueError):
+            return False  # a damaged meta.json: rebuilt (generated data, nothing to keep)
+        wanted = {"synthetic": synthetic_recipe(self.synthetic)}
+        if recorded == wanted:
+            return True
+        then = (recorded or {}).get("synthetic") if isinstance(recorded, dict) else None
+        if not isinstance(then, dict):
+            why = "it records no synthetic recipe (built by an older version, perhaps from a killed build)"
+        else:
+            now = wanted["synthetic"]
+            why = "dataset.synthetic differs: " + "; ".join(
+                f"{key}: {then.get(key)} then, {now.get(key)} now"
+                for key in sorted(set(then) | set(now))
+                if then.get(key) != now.get(key)
+            )
+        log.warning("rebuilding the synthetic store %s: %s", self.store_dir, why)
+        return False
+
+    def _build_synthetic(self) -> None:
+        """Episodes generated into a side folder, renamed into place, then a marker recording the recipe; a
+        build killed at any point leaves no marker, so the next run generates them again (never reuses a
+        part). The store records the recipe too and is published by convert's own rename."""
+        if store_lib.is_store(self.store_dir) and self._synthetic_store_current():
+            return
+        from gendgrl.data.synthetic import write_synthetic_episodes
+
+        recipe = synthetic_recipe(self.synthetic)
+        marker = _synthetic_marker(self.raw_dir)
+        try:
+            complete = json.loads(marker.read_text()) == recipe and self.raw_dir.is_dir()
+        except (OSError, ValueError):
+            complete = False
+        if not complete:
+            _check_generated_only(self.raw_dir)
+            partial = self.raw_dir.with_name(f".{self.raw_dir.name}.partial")
+            shutil.rmtree(partial, ignore_errors=True)
+            write_synthetic_episodes(partial, **_synthetic_args(self.synthetic))
+            marker.unlink(missing_ok=True)
+            shutil.rmtree(self.raw_dir, ignore_errors=True)
+            partial.rename(self.raw_dir)
+            atomic_write_json(marker, recipe)
+        convert_episodes(self.raw_dir, self.store_dir, overwrite=True, recipe={"synthetic": recipe})
 
     def setup(self, stage: str | None = None) -> None:
         if self.store is not None:
