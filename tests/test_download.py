@@ -67,6 +67,9 @@ class _Server:
         self.stall_after: int | None = None  # every GET sends this many bytes, then stalls
         self.html: set[str] = set()  # GETs answer 200 with a web page (content_type set below)
         self.html_type = "text/html"
+        self.html_head_full = False  # HEAD reports the archive's size while GET sends the page
+        self.ignore_range = False  # every GET answers 200 with the whole file
+        self.drops: list[int | None] = []  # per GET: send this many bytes, then drop the connection
         self.stop = threading.Event()
         self.gets: list[tuple[str, str | None]] = []
         server = self
@@ -83,7 +86,7 @@ class _Server:
 
             def do_HEAD(self):
                 data = self._lookup()
-                if self.path.lstrip("/") in server.html:
+                if self.path.lstrip("/") in server.html and not server.html_head_full:
                     data = _HTML
                 if data is not None:
                     self.send_response(200)
@@ -106,6 +109,8 @@ class _Server:
                 if key in server.corrupt_first:
                     server.corrupt_first.discard(key)
                     data = bytes(len(data))  # zeros: right size, not an archive
+                if server.ignore_range:
+                    rng = None
                 start = int(rng.split("=")[1].split("-")[0]) if rng else 0
                 body = data[start:]
                 if rng and key in server.bad_range_first:  # a broken mirror: the right length, wrong bytes
@@ -120,6 +125,12 @@ class _Server:
                     self.wfile.write(body[: server.stall_after])
                     self.wfile.flush()
                     server.stop.wait(10)  # stalls past the client's timeout
+                    return
+                drop = server.drops.pop(0) if server.drops else None
+                if drop is not None:
+                    self.wfile.write(body[:drop])
+                    self.wfile.flush()
+                    self.close_connection = True
                     return
                 if key in server.cut_first:
                     server.cut_first.discard(key)
@@ -365,3 +376,48 @@ def test_a_full_disk_while_fetching_is_one_line_and_keeps_the_bytes(tmp_path, mo
     kept = part.read_bytes()
     assert gets == 1 and len(kept) == 30_000  # not retried; the bytes written stay for the rerun
     assert archive.startswith(kept)
+
+
+# ------------------------------------------------------------------------- bounded attempts (issue 32)
+
+
+def test_a_server_that_ignores_range_and_drops_gets_retries_then_one_line(tmp_path, capsys):
+    """It sends the file from its start and drops at the same byte every time: the first attempt keeps
+    bytes, every later one gets no further and counts, so --retries 2 means 1 + 3 GETs, then one line
+    naming the URL (it used to loop for ever: "an attempt that brought bytes does not count")."""
+    archive = _game_archive(tmp_path, "coinrun")
+    with _Server({COINRUN: archive}) as server:
+        server.ignore_range = True
+        server.drops = [len(archive) // 3] * 50
+        code = dl.main(["--category", "1M_E", "--games", "coinrun", "--root", str(tmp_path / "p"),
+                        "--base-url", server.url, "--no-store", "--retries", "2"])  # fmt: skip
+        gets = [r for k, r in server.gets if k == COINRUN]
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"{server.url}{COINRUN.removeprefix('DGRL/')}" in err and "ignores Range" in err
+    assert len(gets) == 4
+
+
+def test_a_server_that_ignores_range_still_finishes_while_each_attempt_gets_further(tmp_path):
+    archive = _game_archive(tmp_path, "coinrun")
+    with _Server({COINRUN: archive}) as server:
+        server.ignore_range = True
+        server.drops = [len(archive) // 4, len(archive) // 2, 3 * len(archive) // 4]
+        folders = dl.download("1M_E", ["coinrun"], tmp_path / "p", base_url=server.url, build_stores=False,
+                              retries=0)  # fmt: skip
+    assert len(list(folders["coinrun"].iterdir())) == 3  # read past the kept bytes, not written twice
+
+
+def test_an_html_body_as_octet_stream_with_the_full_size_in_head_fails_at_once(tmp_path, capsys):
+    """HEAD says the archive's size, GET sends a web page as application/octet-stream: each attempt used to
+    keep the page's bytes and 'resume' without end. The page is recognised in the first bytes."""
+    archive = _game_archive(tmp_path, "coinrun")
+    with _Server({COINRUN: archive}) as server:
+        server.html.add(COINRUN)
+        server.html_type, server.html_head_full = "application/octet-stream", True
+        code = dl.main(["--category", "1M_E", "--games", "coinrun", "--root", str(tmp_path / "p"),
+                        "--base-url", server.url, "--no-store", "--retries", "3"])  # fmt: skip
+        gets = [r for k, r in server.gets if k == COINRUN]
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "web page" in err, err
+    assert len(gets) == 1 and not any((tmp_path / "p" / "_archives").iterdir())

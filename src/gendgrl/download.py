@@ -12,12 +12,15 @@ Set the host with `--base-url` or $GENDGRL_DOWNLOAD_URL (a mirror, or a local fo
 
 Each archive is fetched into `<root>/_archives/` as `<name>.part`, resumed with an HTTP Range request after an
 interruption, checked against the server's Content-Length and renamed when complete. Bytes are kept as they
-arrive, so a slow or stalling server makes progress at every attempt (an attempt that brought bytes is not
-counted against `--retries`). Extraction reads it through (xz and tar checks, and a plain tar must end with
-tar's end-of-archive blocks, so one cut at a member boundary is caught too); an archive that fails to
-decompress (truncated, or full-size with wrong bytes from a mirror that mishandled the resume) is deleted
-and fetched again, and `--force` always fetches again. A web page instead of an archive (a proxy's or login
-portal's answer) and unsafe archives are refused at once, without retries.
+arrive, so a slow or stalling server makes progress at every attempt. Every attempt counts against `--retries`
+unless it left more bytes kept than there were before it; a server that ignores Range sends the whole file
+again, read past the bytes kept, so it finishes while each attempt gets further, and otherwise fails after
+`--retries` with one line naming the URL. Extraction reads it through (xz and tar checks, and a plain tar must
+end with tar's end-of-archive blocks, so one cut at a member boundary is caught too); an archive that fails to
+decompress (truncated, or full-size with wrong bytes from a mirror that mishandled the resume) is deleted and
+fetched again, and `--force` always fetches again. A web page instead of an archive (a proxy's or login
+portal's answer, recognised by its first bytes whatever its Content-Type) and unsafe archives are refused at
+once, without retries.
 Members are written one by one as `<root>/<category>/<game>/<file>`: only regular files whose names are plain
 file names under a game folder are taken (no absolute paths, `..`, links or devices); a member with the file
 name of an earlier one is skipped (the first is kept) and counted in the log. A game's folder appears
@@ -123,10 +126,11 @@ class NotFoundError(DownloadError):
 
 
 class TransferInterrupted(DownloadError):
-    """The connection ended or stalled before the whole file came; `received` new bytes are kept."""
+    """The connection ended or stalled before the whole file came; `received` new bytes are kept;
+    `resumed`: False when the server ignored the Range request (it sent the file from its start)."""
 
-    def __init__(self, message: str, received: int):
-        self.received = received
+    def __init__(self, message: str, received: int, resumed: bool = True):
+        self.received, self.resumed = received, resumed
         super().__init__(message)
 
 
@@ -211,7 +215,7 @@ def fetch(url: str, dest: Path, timeout: float = 60.0) -> Path:
     """
     part = dest.with_name(dest.name + ".part")
     expected = _remote_size(url, timeout)
-    received = 0
+    received, resumed = 0, True
     if dest.exists():
         if expected is None or dest.stat().st_size == expected:
             return dest
@@ -241,12 +245,15 @@ def fetch(url: str, dest: Path, timeout: float = 60.0) -> Path:
                     f"{url} sent a web page (text/html), not an archive: a proxy, login portal or wrong "
                     "--base-url; open the URL in a browser to see what it says"
                 )
-            if offset and response.status != 206:  # the server ignored the Range: start over
-                log.info("%s: server does not resume; downloading from the start", dest.name)
-                offset = 0
+            resumed = not offset or response.status == 206
+            # the server ignored the Range and sends the file from its start: the bytes kept are read
+            # past, not written again, so an attempt that gets further than the last one still counts
+            skip = 0 if resumed else offset
+            if skip:
+                log.info("%s: server does not resume; reading past the %d bytes kept", dest.name, skip)
             elif offset:
                 log.info("%s: resuming at byte %d", dest.name, offset)
-            total = _total_size(response, offset)
+            total = _total_size(response, 0 if skip else offset)
             if expected is None:
                 expected = total
             with open(part, "ab" if offset else "wb", buffering=0) as f:  # unbuffered: a write error is
@@ -254,6 +261,16 @@ def fetch(url: str, dest: Path, timeout: float = 60.0) -> Path:
                     # read1: whatever has arrived, up to CHUNK; read(CHUNK) would wait for a full MiB and
                     # lose it all when the server stalls first
                     while chunk := response.read1(CHUNK):
+                        if skip:
+                            chunk, skip = chunk[skip:], max(0, skip - len(chunk))
+                            if not chunk:
+                                continue
+                        if f.tell() == 0 and _is_html(chunk):  # a page sent as octet-stream
+                            raise NotAnArchiveError(
+                                f"{url} sent a web page (HTML, as {response.headers.get_content_type()}), "
+                                "not an archive: a proxy, login portal or wrong --base-url; open the URL in "
+                                "a browser to see what it says"
+                            )
                         _write_all(f, chunk, part)
                         received += len(chunk)
                 except (OSError, ValueError, http.client.HTTPException) as exc:  # IncompleteRead, resets
@@ -261,10 +278,13 @@ def fetch(url: str, dest: Path, timeout: float = 60.0) -> Path:
                         f"{url}: transfer interrupted after {received} new bytes ({type(exc).__name__}); "
                         "will resume",
                         received,
+                        resumed,
                     ) from None
+            if skip:  # it ended before even the bytes kept
+                raise TransferInterrupted(f"{url}: the server sent less than the bytes kept", 0, False)
     size = part.stat().st_size
     if expected is not None and size != expected:
-        raise TransferInterrupted(f"{url}: got {size} of {expected} bytes; will resume", received)
+        raise TransferInterrupted(f"{url}: got {size} of {expected} bytes; will resume", received, resumed)
     os.replace(part, dest)
     return dest
 
@@ -348,10 +368,13 @@ def _same_bytes(stream, path: Path) -> bool:
         return not f.read(1)
 
 
+def _is_html(head: bytes) -> bool:
+    return head[:512].lstrip().lower().startswith((b"<!doctype html", b"<html", b"<?xml", b"<head", b"<body"))
+
+
 def _looks_like_html(archive: Path) -> bool:
     with open(archive, "rb") as f:
-        head = f.read(512).lstrip().lower()
-    return head.startswith((b"<!doctype html", b"<html", b"<?xml", b"<head", b"<body"))
+        return _is_html(f.read(512))
 
 
 def extract(
@@ -458,9 +481,11 @@ def process(
     if force:  # --force fetches again: a kept archive may be the damaged one
         dest.unlink(missing_ok=True)
         dest.with_name(dest.name + ".part").unlink(missing_ok=True)
-    failed, attempt = 0, 0
+    part = dest.with_name(dest.name + ".part")
+    failed, attempt, ignored_range = 0, 0, False
     while True:
         attempt += 1
+        kept = part.stat().st_size if part.exists() else 0
         try:
             fetch(archive.url, dest, timeout)
             counts = extract(dest, category_dir, games, overwrite=force)
@@ -471,12 +496,14 @@ def process(
             error = exc
         except (UnsafeArchiveError, NotAnArchiveError):
             dest.unlink(missing_ok=True)
+            part.unlink(missing_ok=True)  # a page is not the start of the archive
             raise
         except TransferInterrupted as exc:
             log.warning("%s (attempt %d)", exc, attempt)
-            error = exc
-            if exc.received:  # a slow or stalling server: not a failed attempt while bytes keep coming
-                time.sleep(0.1)
+            error, ignored_range = exc, ignored_range or not exc.resumed
+            now = part.stat().st_size if part.exists() else 0
+            if exc.received and now > kept:  # a slow or stalling server: not a failed attempt while the
+                time.sleep(0.1)  # kept bytes grow (they cannot grow for ever: the file has an end)
                 continue
         except DownloadError as exc:
             log.warning("%s (attempt %d)", exc, attempt)
@@ -485,6 +512,12 @@ def process(
                 raise
         failed += 1
         if failed > retries:
+            if ignored_range:
+                raise DownloadError(
+                    f"giving up on {archive.url} after {failed} attempts without progress: the server "
+                    "ignores Range requests (it cannot resume) and the connection ended before getting past "
+                    "the bytes already kept; try another mirror (--base-url) or more --retries"
+                )
             raise DownloadError(f"giving up after {failed} failed attempts: {error}")
         time.sleep(min(2.0 ** (failed - 1), 10.0) * 0.1)
     if not keep_archives:
