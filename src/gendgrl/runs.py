@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import json
 import logging
 import os
 import re
@@ -27,7 +28,8 @@ from omegaconf import DictConfig, OmegaConf
 
 log = logging.getLogger(__name__)
 # what a previous run left that a fresh run must not mix with its own (TensorBoard appends event files)
-RUN_ARTIFACTS = ("results.json", "config_resolved.yaml", "checkpoints", "tensorboard")
+RUN_ARTIFACTS = ("results.json", "config_resolved.yaml", "checkpoints", "tensorboard", "store.json")
+STORE_RECORD = "store.json"  # the store a run trains on: a resumed run must train on the same one
 # evaluation seeds are seed * 1000 + 17 + split index, and procgen's rand_seed is an int32
 MAX_SEED = (2**31 - 1 - 1017) // 1000
 
@@ -369,6 +371,44 @@ def check_store_game(datamodule: Any, cfg: DictConfig) -> None:
             f"the store {store.path} holds {game} episodes but env.game={cfg.env.game}: pass "
             f"env.game={game}, or a dataset of {cfg.env.game}"
         )
+
+
+def _store_record(store: Any) -> dict:
+    """The store by its contents (the recorded checksums of its arrays and episode table), and where it was.
+    meta.json is left out: it holds the build time, and the same data rebuilt is the same store."""
+    from gendgrl.utils import recorded_path
+
+    files = dict(store.meta["checksums"]["files"])
+    files.pop("meta.json", None)
+    contents = hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
+    return {"store_dir": recorded_path(store.path), "contents": contents}
+
+
+def check_same_store(out: Path, datamodule: Any, resuming: bool) -> None:
+    """A resumed run (`ckpt_path`) trains on the store it started on, named in the run folder's store.json;
+    another store (other data folder, a rebuilt or changed store) is refused, naming both. A fresh run, or
+    one started before runs recorded their store, records it (write it once the run folder exists)."""
+    store = getattr(datamodule, "store", None)
+    if store is None or not store.meta.get("checksums"):
+        return
+    record, path = _store_record(store), out / STORE_RECORD
+    if resuming and path.is_file():
+        try:
+            then = json.loads(path.read_text())
+        except (OSError, ValueError):
+            then = None
+        if isinstance(then, dict) and then.get("contents") != record["contents"]:
+            raise ConfigError(
+                f"ckpt_path resumes a run trained on the store {then.get('store_dir')} (contents "
+                f"{then.get('contents')}), but this run's store is {record['store_dir']} (contents "
+                f"{record['contents']}): resuming would continue on other data. Pass the run's dataset and "
+                "paths.data_dir again, or start a new run (another output folder, or overwrite=true)"
+            )
+        return
+    from gendgrl.utils import atomic_write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, record)
 
 
 def training_callbacks(cfg: DictConfig, out: Path) -> list:

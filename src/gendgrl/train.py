@@ -139,6 +139,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if cfg.env.name == "procgen":
         datamodule.setup()  # converts a raw folder on first use; the store's game must be env.game
         runs.check_store_game(datamodule, cfg)
+        runs.check_same_store(out, datamodule, resuming=ckpt_path is not None)  # or records it
         config_checks.check_batch_size(datamodule, cfg)  # a warning when a batch is the whole selection
 
     out.mkdir(parents=True, exist_ok=True)
