@@ -12,8 +12,10 @@ sources: checkpoints and the share of the data each gives. A source's `checkpoin
   closest:R     the scored checkpoint whose training-level score is closest to R x the final's score
   all           every scored checkpoint of the run, equal shares (episodes sampled across the whole PPO run)
   <path>        a checkpoint file
-Episodes go to `out_dir` (default: where `conf/dataset/*` looks for the category); `<out_dir>.collection.json`
-next to it records the recipe, the checkpoints used, their scores and the data's returns.
+Episodes go to `out_dir` (default: where `conf/dataset/*` looks for the category), collected in a hidden side
+folder and renamed into place when complete, so a killed collection leaves no part that reads as a dataset;
+`<out_dir>.collection.json` next to it records the recipe, the checkpoints used, their scores and the data's
+returns.
 """
 
 from __future__ import annotations
@@ -144,16 +146,32 @@ def manifest_path(out_dir: str | Path) -> Path:
     return out_dir.parent / f"{out_dir.name}.collection.json"
 
 
-def _remove_episode_files(out_dir: Path) -> None:
+def _check_episode_files_only(out_dir: Path) -> None:
+    """overwrite=true replaces `out_dir`: only a folder of episode files may go."""
     from gendgrl.data.episodes import EPISODE_SUFFIXES
 
-    others = [p.name for p in out_dir.iterdir() if p.suffix not in EPISODE_SUFFIXES]
+    others = [p.name for p in out_dir.iterdir() if p.suffix.lower() not in EPISODE_SUFFIXES]
     if others:
         raise RecipeError(
             f"{out_dir} holds files that are not episodes ({others[:3]}); choose another out_dir"
         )
-    for p in out_dir.iterdir():
-        p.unlink()
+
+
+def _side_folder(out_dir: Path) -> Path:
+    return out_dir.parent / f".{out_dir.name}.collecting"
+
+
+def _publish_episodes(work: Path, out_dir: Path) -> None:
+    """The collected folder replaces `out_dir` by renames: a collection killed before this leaves the old
+    folder (or none) and a side folder the next one removes, never a part that reads as the dataset."""
+    import shutil
+
+    old = out_dir.parent / f".{out_dir.name}.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if out_dir.exists():
+        out_dir.replace(old)
+    work.replace(out_dir)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _shares(total: int, fractions: list[float]) -> list[int]:
@@ -175,7 +193,7 @@ def collect(cfg: DictConfig) -> dict[str, Any]:
             raise RecipeError(
                 f"{out_dir} already holds files; pass overwrite=true to replace them or set out_dir"
             )
-        _remove_episode_files(out_dir)
+        _check_episode_files_only(out_dir)  # replaced once the new collection is complete
     if cfg.build_store and Path(cfg.store_dir).exists() and not cfg.overwrite:
         raise RecipeError(
             f"store {cfg.store_dir} already exists; pass overwrite=true to rebuild it or set store_dir"
@@ -203,6 +221,10 @@ def collect(cfg: DictConfig) -> dict[str, Any]:
         import torch
 
         torch.set_num_threads(int(cfg.threads))
+    import shutil
+
+    work = _side_folder(out_dir)  # episodes are collected here and renamed into place when complete
+    shutil.rmtree(work, ignore_errors=True)  # a killed collection's part
     next_index = 0
     for i, (source, size) in enumerate(zip(sources, sizes)):
         policy = ppo.load_policy(
@@ -213,7 +235,7 @@ def collect(cfg: DictConfig) -> dict[str, Any]:
             policy,
             cfg.env.game,
             split,
-            out_dir,
+            work,
             **{size_key: size},
             num_envs=cfg.num_envs,
             seed=cfg.seed * 1000 + i,
@@ -253,6 +275,7 @@ def collect(cfg: DictConfig) -> dict[str, Any]:
     }
     # next to the episode folder, not in it: the folder holds episode files only, as in the release
     atomic_write_json(manifest_path(out_dir), manifest)
+    _publish_episodes(work, out_dir)
     if cfg.paths.get("output_dir"):
         atomic_write_json(Path(cfg.paths.output_dir) / "collection.json", manifest)
     if cfg.build_store:
