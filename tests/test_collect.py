@@ -194,3 +194,30 @@ def test_recipes_compose():
         "env.splits.val.stop=850",
         "env.splits.test.start=850",
     ]
+
+
+def test_an_interrupted_collection_leaves_the_old_folder_not_a_part(tmp_path, ppo_run, monkeypatch):
+    """Issue 32 (lost): episodes written straight into out_dir by a killed collection read as the whole
+    dataset on first use. They are collected in a side folder and renamed into place when complete."""
+    import gendgrl.collect as collect_mod
+
+    common = ("recipe=episodes_per_level", "recipe.num_levels=2", "recipe.episodes_per_level=1",
+              f"checkpoint={ppo_run / 'checkpoints' / 'update_00020.pt'}", "build_store=false",
+              f"out_dir={tmp_path / 'episodes' / GAME}")  # fmt: skip
+    cfg = _cfg(tmp_path, *common)
+    collect(cfg)
+    before = sorted(p.name for p in Path(cfg.out_dir).iterdir())
+    real = collect_mod.collect_episodes
+
+    def collect_then_die(*args, **kwargs):
+        real(*args, **kwargs)  # the episodes are on disk, then the process is stopped
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(collect_mod, "collect_episodes", collect_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        collect(_cfg(tmp_path, *common, "recipe.episodes_per_level=2", "overwrite=true"))
+    assert sorted(p.name for p in Path(cfg.out_dir).iterdir()) == before
+    monkeypatch.setattr(collect_mod, "collect_episodes", real)
+    collect(_cfg(tmp_path, *common, "recipe.episodes_per_level=2", "overwrite=true"))  # cleans the part up
+    assert len(list(Path(cfg.out_dir).iterdir())) == 4
+    assert sorted(p.name for p in Path(cfg.out_dir).parent.iterdir() if p.name.startswith(".")) == []
