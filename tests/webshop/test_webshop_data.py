@@ -1,5 +1,6 @@
 """WebShop datasets: conversion with goal mapping and reward replay, the info CLI, transitions; the expert."""
 
+import copy
 import json
 
 import pytest
@@ -51,11 +52,11 @@ def test_conversion_maps_goals_and_replays_rewards(shop, expert_episodes, tmp_pa
         convert_webshop(src, tmp_path / "store", shop=shop)
 
     # a tampered state no longer replays: named, or skipped with --skip-bad
-    record = expert_episodes[0].to_record()
+    record = copy.deepcopy(expert_episodes[0].to_record())  # to_record shares the session fixture's lists
     del record["rewards"]
     record["states"][1] = record["states"][1].replace("Page 1", "Page 7")
     src.write_text(json.dumps(record) + "\n" + expert_episodes[1].to_json() + "\n")
-    with pytest.raises(WebShopStoreError, match=r"demos.jsonl:1: cannot collect rewards by replay: step 1"):
+    with pytest.raises(WebShopStoreError, match=r"demos.jsonl:1: does not replay: step 1"):
         convert_webshop(src, tmp_path / "bad", shop=shop)
     meta = convert_webshop(src, tmp_path / "bad", shop=shop, skip_bad=True)
     assert meta["num_episodes"] == 1 and meta["skipped"][0]["line"] == 1
@@ -171,3 +172,96 @@ def test_queries():
         make_query_fn("seq2seq")
     with pytest.raises(FileNotFoundError, match="is not a folder"):
         make_query_fn("seq2seq", checkpoint="/nonexistent/bart")
+
+
+def _tampered(expert_episodes, change) -> list[dict]:
+    """The first expert episode changed by `change(record)`, then two good ones."""
+    records = [copy.deepcopy(e.to_record()) for e in expert_episodes[:3]]
+    change(records[0])
+    return records
+
+
+def _set_action(record, step, action):
+    record["actions"][step] = action
+    record["action_idxs"][step] = -1  # not one of the offered actions
+
+
+def _set_reward(record, value):
+    record["rewards"][-1] = value
+
+
+def _other_state(record, other):
+    record["states"][1] = other["states"][1]
+
+
+@pytest.mark.parametrize(
+    "case, change, message",
+    [
+        ("a click that is on no page", lambda r: _set_action(r, 1, "click[no such button]"),
+         r"step 1: the action 'click\[no such button\]' is not valid on that page"),
+        ("an action the env does not know", lambda r: _set_action(r, 1, "fly[to the moon]"),
+         r"step 1: the action 'fly\[to the moon\]' is not valid"),
+        ("a reward of 1000", lambda r: _set_reward(r, 1000.0),
+         r"step \d+: the recorded reward 1000 is not the environment's 10"),
+        ("a reward of -5", lambda r: _set_reward(r, -5.0),
+         r"step \d+: the recorded reward -5 is not the environment's 10"),
+    ],
+)  # fmt: skip
+def test_conversion_replays_every_line_and_refuses_what_does_not_replay(
+    shop, expert_episodes, tmp_path, case, change, message
+):
+    """Issue 32: lines with rewards were stored unchecked (actions on no page, rewards of 1000, states of
+    other episodes, duplicates). Every line is replayed: refused naming the line and step, or skipped and
+    listed with --skip-bad."""
+    src = tmp_path / "demos.jsonl"
+    src.write_text("".join(json.dumps(r) + "\n" for r in _tampered(expert_episodes, change)))
+    with pytest.raises(WebShopStoreError, match=rf"demos.jsonl:1: does not replay: {message}"):
+        convert_webshop(src, tmp_path / "store", shop=shop)
+    assert not (tmp_path / "store").exists()
+    meta = convert_webshop(src, tmp_path / "store", shop=shop, skip_bad=True)
+    assert meta["num_episodes"] == 2 and [s["line"] for s in meta["skipped"]] == [1]
+
+
+def test_conversion_refuses_a_state_from_another_episode_and_a_duplicate_line(
+    shop, expert_episodes, tmp_path
+):
+    src = tmp_path / "demos.jsonl"
+    other = expert_episodes[5].to_record()
+    src.write_text(
+        "".join(json.dumps(r) + "\n" for r in _tampered(expert_episodes, lambda r: _other_state(r, other)))
+    )
+    with pytest.raises(
+        WebShopStoreError, match=r"demos.jsonl:1: does not replay: step 1: the recorded state is not"
+    ):
+        convert_webshop(src, tmp_path / "store", shop=shop)
+    write_episodes(src, [expert_episodes[0], expert_episodes[1], expert_episodes[0]])
+    with pytest.raises(WebShopStoreError, match=r"demos.jsonl:3: the same episode as line 1"):
+        convert_webshop(src, tmp_path / "store", shop=shop)
+    meta = convert_webshop(src, tmp_path / "store", shop=shop, skip_bad=True)
+    assert meta["num_episodes"] == 2 and [s["line"] for s in meta["skipped"]] == [3]
+    assert meta["repeats"] == 0
+
+    # a recipe's rollouts repeat goals and episodes: kept and counted (the DataModule's generated files)
+    meta = convert_webshop(src, tmp_path / "store", shop=shop, allow_repeats=True, overwrite=True)
+    assert meta["num_episodes"] == 3 and meta["repeats"] == 1 and meta["skipped"] == []
+    # a left-out repeat was not a reward collected by replay
+    records = [e.to_record() for e in expert_episodes[:2]]
+    bare = [{k: v for k, v in r.items() if k != "rewards"} for r in (records[0], records[1], records[0])]
+    src.write_text("".join(json.dumps(r) + "\n" for r in bare))
+    meta = convert_webshop(src, tmp_path / "store", shop=shop, skip_bad=True, overwrite=True)
+    assert meta["num_episodes"] == 2 and meta["rewards_replayed"] == 2
+
+
+def test_convert_cli_keeps_repeats_only_when_asked(
+    catalogue_dir, expert_episodes, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setenv("GENDGRL_CACHE", str(tmp_path / "cache"))  # the CLI's search index
+    src = tmp_path / "demos.jsonl"
+    write_episodes(src, [expert_episodes[0], expert_episodes[0]])
+    args = ["convert", "--format", "webshop", str(src), str(tmp_path / "store"), "--catalogue",
+            str(catalogue_dir), "--tagger", "heuristic"]  # fmt: skip
+    assert dataset_cli(args) == 2
+    assert "demos.jsonl:2: the same episode as line 1 (a duplicate line)" in capsys.readouterr().err
+    assert not (tmp_path / "store").exists()
+    assert dataset_cli([*args, "--keep-repeats"]) == 0
+    assert "1 repeat an earlier line" in capsys.readouterr().out

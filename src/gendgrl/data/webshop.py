@@ -12,10 +12,14 @@ environment's (`check_goal_list`): the same index would name another goal there.
 
 Conversion (`convert_webshop`, `gendgrl-dataset convert --format webshop SRC.jsonl DST`) validates every
 line, maps each episode to its goal through its first state (`process_goal`, first occurrence, as
-`human_goals.index(...)` does) and, for episodes without rewards, replays the actions in the environment,
-checks
-that every recorded state matches the replayed page (site name and case ignored, as the original collector
-does) and records the per-step rewards.
+`human_goals.index(...)` does) and replays every episode in the environment: each recorded state must be
+the page the environment shows there (site name and case ignored, as the original collector does), each
+action must do something on that page (a search where there is a search bar, a click on one of its
+clickables), and the recorded per-step rewards must be the replayed ones (episodes without rewards get
+them). A line that does not replay, or repeats an earlier line, is refused naming the line and step, or
+skipped and listed in ``meta["skipped"]`` with ``skip_bad`` (--skip-bad). A recipe's rollouts
+(``allow_repeats``) keep their repeats: goals come round again and a deterministic policy plays them the
+same way, so identical episodes are that dataset's own; ``meta["repeats"]`` counts them.
 
 The DataModule serves what gen_dgrl's get_data builds: one transition per choice step (action_idxs >= 0)
 of the episodes whose goal is in the training split; action sets with more than 20 actions are cut to the
@@ -29,6 +33,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import math
 import shutil
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -129,21 +134,37 @@ def _site_free(state: str) -> str:
 
 
 def replay_rewards(env, episode: WebShopEpisode, goal_index: int) -> list[float]:
-    """Per-step rewards of `episode` replayed on `goal_index`; raises where a replayed page differs."""
+    """Per-step rewards of `episode` replayed on `goal_index`. Raises at the first step that does not replay:
+    a recorded state that is not the page the environment shows there (the goal's search page, then the
+    page the previous action led to), or an action that does nothing on that page."""
     env.reset(goal_index)
     rewards = []
     for i, action in enumerate(episode.actions):
-        if i > 0 and _site_free(env.state_text) != _site_free(episode.states[i]):
+        if _site_free(env.state_text) != _site_free(episode.states[i]):
+            came = f"after {episode.actions[i - 1]!r}" if i else "at the start (the goal's search page)"
             raise WebShopStoreError(
-                f"step {i}: the replayed page differs from the recorded state after "
-                f"{episode.actions[i - 1]!r} "
-                "(a different catalogue, goal order or search index?)"
+                f"step {i}: the recorded state is not the page the environment shows {came} (a state from "
+                "another episode, or a different catalogue, goal order or search index?)"
+            )
+        if not env.accepts(action):
+            raise WebShopStoreError(
+                f"step {i}: the action {action!r} is not valid on that page (a {env.page_kind} page: "
+                "a search needs the search bar, a click one of the page's buttons or links)"
             )
         _, reward, terminated, truncated, _ = env.step(action)
         rewards.append(float(reward))
         if (terminated or truncated) and i < len(episode.actions) - 1:
             raise WebShopStoreError(f"step {i}: the replayed episode ended before its last action")
     return rewards
+
+
+def _check_rewards(recorded: list[float], replayed: list[float]) -> None:
+    for i, (then, now) in enumerate(zip(recorded, replayed)):
+        if not math.isclose(then, now, rel_tol=1e-6, abs_tol=1e-6):
+            raise WebShopStoreError(
+                f"step {i}: the recorded reward {then:g} is not the environment's {now:g} (rewards are 0, "
+                "then 10 x the purchase's score); a file edited or made for another catalogue or goal list"
+            )
 
 
 def convert_webshop(
@@ -156,11 +177,13 @@ def convert_webshop(
     overwrite: bool = False,
     replay_env=None,
     goals_source: str | None = None,
+    allow_repeats: bool = False,
 ) -> dict:
     """Validate, map to goals and complete the rewards of a JSONL file; write the store; return its meta.
 
     Goals come from `instructions` (e.g. human_goals.json; `goals_source` names it, e.g. its path) or the
     `shop`'s goals; replaying needs a shop. Offered actions are stored in click form (`in_click_form`).
+    `allow_repeats`: keep (and count) lines identical to an earlier one, as a recipe's rollouts have them.
     """
     src, dst = Path(src), Path(dst)
     if is_webshop_store(dst) and not overwrite:
@@ -175,10 +198,14 @@ def convert_webshop(
         if is_webshop_store(dst) and not overwrite:
             raise WebShopStoreError(f"{dst} already holds a WebShop store (written meanwhile by another "
                                     "conversion); pass --overwrite to replace it")  # fmt: skip
-        return _convert_webshop(src, dst, shop, instructions, skip_bad, overwrite, replay_env, goals_source)
+        return _convert_webshop(
+            src, dst, shop, instructions, skip_bad, overwrite, replay_env, goals_source, allow_repeats
+        )
 
 
-def _convert_webshop(src, dst, shop, instructions, skip_bad, overwrite, replay_env, goals_source) -> dict:
+def _convert_webshop(
+    src, dst, shop, instructions, skip_bad, overwrite, replay_env, goals_source, allow_repeats
+) -> dict:
     """The body of :func:`convert_webshop`, under the destination's lock."""
     if instructions is None:
         if shop is None:
@@ -191,7 +218,9 @@ def _convert_webshop(src, dst, shop, instructions, skip_bad, overwrite, replay_e
         goal_list = {"source": goals_source or "a goal list", "count": len(instructions),
                      "fingerprint": goal_fingerprint(instructions)}  # fmt: skip
     lookup = goal_lookup(instructions)
-    episodes, goal_indices, skipped, replayed = [], [], [], 0
+    episodes, goal_indices, skipped, replayed, repeats = [], [], [], 0, 0
+    seen: dict[str, int] = {}  # an episode's line -> its line number
+    shop_lookup = None  # instruction -> the replaying shop's goal index (the goal list may be another)
     for number, parse in _lines_with_numbers(src):
         where = f"{src}:{number}"
         try:
@@ -202,18 +231,34 @@ def _convert_webshop(src, dst, shop, instructions, skip_bad, overwrite, replay_e
                     f"{where}: its instruction {episode.instruction[:80]!r} is not one of the "
                     f"{len(instructions)} goals (wrong catalogue or goal list?)"
                 )
-            if episode.rewards is None:
-                if replay_env is None:
-                    from gendgrl.envs.webshop.expert import recording_env
+            if replay_env is None:
+                from gendgrl.envs.webshop.expert import recording_env
 
-                    if shop is None:
-                        raise WebShopStoreError(f"{where}: has no rewards, and replaying them needs the shop")
-                    replay_env = recording_env(shop)
-                try:
-                    episode = episode.with_rewards(replay_rewards(replay_env, episode, goal))
-                except WebShopStoreError as exc:
-                    raise WebShopStoreError(f"{where}: cannot collect rewards by replay: {exc}") from None
-                replayed += 1
+                if shop is None:
+                    raise WebShopStoreError(f"{where}: replaying the episodes needs the shop")
+                replay_env = recording_env(shop)
+            if shop_lookup is None:  # the replay plays the shop's goal of that instruction
+                shop_lookup = goal_lookup([g["instruction_text"] for g in replay_env.shop.goals.goals])
+            if episode.instruction not in shop_lookup:
+                raise WebShopStoreError(
+                    f"{where}: does not replay: its instruction {episode.instruction[:80]!r} is not one of "
+                    "the shop's goals (the demonstrations were recorded in another catalogue?)"
+                )
+            try:  # every line: the actions must be the environment's, the states its pages
+                rewards = replay_rewards(replay_env, episode, shop_lookup[episode.instruction])
+                if episode.rewards is not None:
+                    _check_rewards(episode.rewards, rewards)
+            except WebShopStoreError as exc:
+                raise WebShopStoreError(f"{where}: does not replay: {exc}") from None
+            had_rewards = episode.rewards is not None
+            if not had_rewards:
+                episode = episode.with_rewards(rewards)
+            key = episode.to_json()
+            if key in seen and not allow_repeats:
+                raise WebShopStoreError(f"{where}: the same episode as line {seen[key]} (a duplicate line)")
+            repeats += key in seen
+            seen.setdefault(key, number)
+            replayed += not had_rewards
         except (WebShopEpisodeError, WebShopStoreError) as exc:
             if not skip_bad:
                 raise WebShopStoreError(f"{exc} (or pass --skip-bad to leave such episodes out)") from None
@@ -237,6 +282,7 @@ def _convert_webshop(src, dst, shop, instructions, skip_bad, overwrite, replay_e
         "goals": goal_list,
         "goal_indices": goal_indices,
         "rewards_replayed": replayed,
+        "repeats": repeats,
         "skipped": skipped,
         "shop": shop.describe() if shop is not None else None,
     }

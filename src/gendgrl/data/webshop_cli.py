@@ -1,11 +1,12 @@
 """`gendgrl-dataset` for WebShop JSONL files (gendgrl.data.cli dispatches here).
 
 gendgrl-dataset convert --format webshop SRC.jsonl STORE_DIR [--catalogue DIR | --num-products N]
-    [--goals human_goals.json] [--tagger spacy] [--skip-bad] [--overwrite]
+    [--goals human_goals.json] [--tagger spacy] [--keep-repeats] [--skip-bad] [--overwrite]
 gendgrl-dataset info STORE_DIR [--json]        (a WebShop store is recognized by its meta.json)
 
 The catalogue (real WebShop files, or the generated one) gives the goals the episodes are mapped to and the
-environment that replays episodes without rewards; `--goals` maps by a human_goals.json list instead (the
+environment that replays every episode (its states, actions and rewards must be the environment's; rewards
+missing from a line are collected so); `--goals` maps by a human_goals.json list instead (the
 store records which list, and training refuses an env whose goals are another list). `info` counts the
 episodes and transitions (choice steps) per goal split of the store's own list: results.json's
 `dataset.episodes_per_split` / `transitions_per_split` count the trained-on episodes the same way.
@@ -38,6 +39,12 @@ def add_convert_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--tagger", default="spacy", choices=("spacy", "textblob", "heuristic", "auto"),
                        help="reward POS tagger")  # fmt: skip
     group.add_argument("--goals", default=None, help="human_goals.json: map episodes to goals by this list")
+    group.add_argument(
+        "--keep-repeats",
+        action="store_true",
+        help="keep lines identical to an earlier one (a recipe's rollouts repeat episodes); without it a "
+        "repeated line is refused (or left out with --skip-bad)",
+    )
 
 
 def env_config(args: argparse.Namespace) -> dict:
@@ -81,11 +88,14 @@ def convert(args: argparse.Namespace, console: Console) -> int:
     except WebShopConfigError as exc:
         raise WebShopStoreError(str(exc)) from None
     meta = convert_webshop(src, args.store_dir, shop=shop, instructions=instructions, skip_bad=args.skip_bad,
-                           overwrite=args.overwrite, goals_source=args.goals)  # fmt: skip
+                           overwrite=args.overwrite, goals_source=args.goals,
+                           allow_repeats=args.keep_repeats)  # fmt: skip
     console.print(
         f"[green]wrote[/] {args.store_dir}: {meta['num_episodes']} episodes over "
         f"{len(set(meta['goal_indices']))} "
-        f"goals ({meta['rewards_replayed']} with rewards collected by replay)",
+        f"goals (every episode replayed; {meta['rewards_replayed']} with rewards collected by replay"
+        + (f"; {meta['repeats']} repeat an earlier line" if meta["repeats"] else "")
+        + ")",
         soft_wrap=True,
     )
     if meta["skipped"]:

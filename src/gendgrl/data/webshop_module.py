@@ -191,7 +191,9 @@ class WebShopDataModule(L.LightningDataModule):
             raw = self.raw_file or self.store_dir.with_name(self.store_dir.name + ".jsonl")
             run_recipe(self.generate, self.env_cfg, raw)
             self.raw_file = raw
-        convert_webshop(self.raw_file, self.store_dir, shop=self.shop(), skip_bad=self.skip_bad)
+        # a recipe's rollouts repeat goals, and a deterministic policy its episodes: those are its data
+        convert_webshop(self.raw_file, self.store_dir, shop=self.shop(), skip_bad=self.skip_bad,
+                        allow_repeats=bool(self.generate))  # fmt: skip
 
     def splits(self) -> dict:
         from gendgrl.envs.webshop.factory import shop_splits

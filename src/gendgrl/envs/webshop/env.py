@@ -222,16 +222,8 @@ class WebShopEnv:
             raise TypeError(
                 f"an action is a string like 'search[red shoes]' or 'click[buy now]', got {action!r}"
             )
-        if (
-            self.click_item_name
-            and action.startswith("click[item - ")
-            and action[13:-1] in self._name_to_asin
-        ):
-            action = f"click[{self._name_to_asin[action[13:-1]]}]"
-
         reward, terminated, info_extra = 0.0, False, {}
-        name, arg = parse_action(action)
-        arg = arg.lower() if arg is not None else None
+        name, arg = self._read(action)
         if name == "search" and arg:
             self._search(arg.split(" "), page=1)
         elif name == "click" and arg in self._page.clickables and arg != "search":
@@ -244,6 +236,25 @@ class WebShopEnv:
         info = self._info()
         info.update(info_extra)
         return self.observation, reward * self.reward_scale, terminated, truncated, info
+
+    def _read(self, action: str) -> tuple[str, str | None]:
+        """(name, lower-cased argument) as step() acts on it; item-name clicks become their ASIN."""
+        if (
+            self.click_item_name
+            and action.startswith("click[item - ")
+            and action[13:-1] in self._name_to_asin
+        ):
+            action = f"click[{self._name_to_asin[action[13:-1]]}]"
+        name, arg = parse_action(action)
+        return name, arg.lower() if arg is not None else None
+
+    def accepts(self, action: str) -> bool:
+        """Whether `action` does something on the current page (step() ignores any other action): a search
+        where there is a search bar, a click on one of the page's clickables."""
+        name, arg = self._read(action)
+        if name == "search":
+            return bool(arg) and self._page.has_search_bar
+        return name == "click" and arg in self._page.clickables and arg != "search"
 
     def close(self):
         pass
