@@ -70,11 +70,16 @@ def test_invalid_actions_are_no_ops(shop):
         "[x]",
         "click[search",
     ):
+        assert not env.accepts(action), action  # what WebShop conversion refuses in a demonstration
         obs2, reward, terminated, truncated, info = env.step(action)
         assert (obs2, reward, terminated, truncated) == (obs, 0.0, False, False), action
         assert info["page"] == "search"
+    assert env.accepts("search[shampoo]") and env.accepts("click[search]") is False
     env.step("search[shampoo]")
     results = env.observation
+    assert not env.accepts("search[hoodie]")  # step() acts on it, but no results page offers a search
+    assert env.accepts("click[back to search]") and env.accepts("click[Back to Search]")
+    assert not env.accepts("click[b0nonexistent]") and not env.accepts("click[< prev]")
     env.step("click[b0nonexistent]")
     assert env.observation == results
     env.step("click[< prev]")  # not shown on page 1

@@ -249,8 +249,9 @@ class WebShopEnv:
         return name, arg.lower() if arg is not None else None
 
     def accepts(self, action: str) -> bool:
-        """Whether `action` does something on the current page (step() ignores any other action): a search
-        where there is a search bar, a click on one of the page's clickables."""
+        """Whether the current page offers `action`: a search where it has a search bar, a click on one of
+        its clickables. step() ignores other clicks, but acts on a search from any page, as the original
+        does; no page of the site offers one, so a recorded demonstration cannot hold it."""
         name, arg = self._read(action)
         if name == "search":
             return bool(arg) and self._page.has_search_bar
