@@ -222,3 +222,22 @@ def test_figures_for_an_experiment_a_scaling_curve_and_ppo(tmp_path):
         report["figures_skipped"]
     )
     assert all(r["algo"] != "ppo" for r in report["aggregate"])  # PPO: the reference bar and lines only
+
+
+def test_a_split_replayed_as_one_trajectory_is_counted_and_marked_not_shown_as_a_sample(tmp_path):
+    _small_sweep(tmp_path / "runs")
+    # bc seed 0 on miner: every train episode was one trajectory (one level, a greedy policy)
+    path = next((tmp_path / "runs" / "miner").glob("*/bc/seed0/job0/results.json"))
+    results = json.loads(path.read_text())
+    results["splits"]["train"]["one_trajectory"] = True
+    path.write_text(json.dumps(results))
+    report = build_report([tmp_path / "runs"], tmp_path / "out", reps=20, figures=False)
+    per_game = {(r["algo"], r["game"], r["split"]): r["one_trajectory_runs"] for r in report["per_game"]}
+    assert per_game[("bc", "miner", "train")] == 1 and per_game[("bc", "miner", "gap")] == 1
+    assert per_game[("bc", "miner", "test")] == 0 and per_game[("cql", "miner", "train")] == 0
+    aggregate = {(r["algo"], r["split"]): r["one_trajectory_runs"] for r in report["aggregate"]}
+    assert (
+        aggregate[("bc", "train")] == 1 and aggregate[("bc", "test")] == 0 and aggregate[("cql", "gap")] == 0
+    )
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "†1" in text and "a replay, not a sample" in text

@@ -127,6 +127,7 @@ def per_game_rows(runs: list[Run]) -> list[dict[str, Any]]:
                     "return_std": std,
                     "normalized_mean": float(np.mean(normalized)),
                     "normalized_std": float(np.std(normalized)),
+                    "one_trajectory_runs": sum(one_trajectory(r, split) for r in group),
                     "dataset_return": _dataset_return(group),
                 }
             )
@@ -145,10 +146,19 @@ def per_game_rows(runs: list[Run]) -> list[dict[str, Any]]:
                     "return_std": std,
                     "normalized_mean": float(np.mean(normalized_gaps)),
                     "normalized_std": float("nan"),
+                    "one_trajectory_runs": sum(one_trajectory(r, "gap") for r in group),
                     "dataset_return": None,
                 }
             )
     return rows
+
+
+def one_trajectory(run: Run, split: str) -> bool:
+    """Whether the run's episodes of `split` were all one trajectory (results.json's `one_trajectory`): a
+    replay, not a sample. The gap is one if either of its splits is."""
+    if split == "gap":
+        return one_trajectory(run, "train") or one_trajectory(run, "test")
+    return bool((run.split(split) or {}).get("one_trajectory"))
 
 
 def _has(run: Run, *splits: str) -> bool:
@@ -212,8 +222,12 @@ def aggregate_rows(
         if key in test_m and test_m[key][1] == games and test_m[key][2] == seeds:
             gap_matrices[key] = (train - test_m[key][0], games, seeds, run)
     matrices_by_split["gap"] = gap_matrices
+    by_setting: dict[tuple, list[Run]] = defaultdict(list)
+    for run in runs:
+        by_setting[(run.block, run.setting)].append(run)
     for split, matrices in matrices_by_split.items():
-        for _, (matrix, games, seeds, run) in matrices.items():
+        for key, (matrix, games, seeds, run) in matrices.items():
+            used = [r for r in by_setting[key] if r.game in games and r.seed in seeds]
             rows.append(
                 {
                     **setting_fields(run),
@@ -223,6 +237,7 @@ def aggregate_rows(
                     "games": games,
                     "seeds": seeds,
                     "runs": int(matrix.size),
+                    "one_trajectory_runs": sum(one_trajectory(r, split) for r in used),
                     **interval_estimates(matrix, reps, seed, interval),
                 }
             )

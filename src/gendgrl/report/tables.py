@@ -10,6 +10,13 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
+# a cell some of whose runs replayed one trajectory in every episode: its spread is not a sample's
+ONE_TRAJECTORY_MARK = "†"
+ONE_TRAJECTORY_CAPTION = (
+    f"{ONE_TRAJECTORY_MARK}k: in k of the cell's runs every episode of the split was the same trajectory "
+    "(one level, a deterministic policy): a replay, not a sample, so its spread says nothing about noise."
+)
+
 # the paper's column order; other algorithms (and PPO) follow
 ALGO_ORDER = ("bc", "bct", "dt", "bcq", "cql", "iql")
 SPLIT_TITLES = {
@@ -122,6 +129,8 @@ def per_game_tables(per_game: list[dict[str, Any]], expected_seeds: dict[tuple, 
                 text = f"{r['return_mean']:.2f} ± {r['return_std']:.2f}"
                 if len(r["seeds"]) < n_expected:
                     text += f" (n={len(r['seeds'])}/{n_expected})"
+                if r.get("one_trajectory_runs"):
+                    text += f" {ONE_TRAJECTORY_MARK}{r['one_trajectory_runs']}"
                 line.append(text)
                 means.append(r["return_mean"])
             if split != "gap" and any(m is not None for m in means):
@@ -130,7 +139,8 @@ def per_game_tables(per_game: list[dict[str, Any]], expected_seeds: dict[tuple, 
             body.append(line)
         name = f"{block_name(experiment, dataset)}_{split}"
         title = f"{experiment} ({dataset}): per-game {SPLIT_TITLES[split]} returns, mean ± std over seeds"
-        tables.append(Table(name, title, ["Environment", *settings], body, bold))
+        caption = ONE_TRAJECTORY_CAPTION if any(r.get("one_trajectory_runs") for r in rows) else ""
+        tables.append(Table(name, title, ["Environment", *settings], body, bold, caption))
     return tables
 
 
@@ -148,6 +158,7 @@ def aggregate_table(rows: list[dict[str, Any]], interval: str = "ci95", reps: in
         "seeds",
         f"IQM [{short}]",
         f"mean [{short}]",
+        "one-trajectory runs",
     ]
     body = []
     for r in rows:
@@ -162,6 +173,7 @@ def aggregate_table(rows: list[dict[str, Any]], interval: str = "ci95", reps: in
                 str(len(r["seeds"])),
                 f"{r['iqm']:.3f} [{r['iqm_ci'][0]:.3f}, {r['iqm_ci'][1]:.3f}]",
                 f"{r['mean']:.3f} [{r['mean_ci'][0]:.3f}, {r['mean_ci'][1]:.3f}]",
+                str(r.get("one_trajectory_runs", 0)),
             ]
         )
     return Table(
@@ -172,7 +184,8 @@ def aggregate_table(rows: list[dict[str, Any]], interval: str = "ci95", reps: in
         caption=f"Intervals: {interval_text(interval, reps)}"
         + (", of each seed's IQM (mean) over games" if interval == "iqr" else "")
         + ". `gap` is the per-run normalized train - test return, aggregated the same way. A setting is an "
-        "algorithm and the values its runs differ in.",
+        "algorithm and the values its runs differ in. One-trajectory runs: runs whose episodes of the split "
+        "were all one trajectory (a replay, not a sample); an interval over them is not a sampling interval.",
     )
 
 
