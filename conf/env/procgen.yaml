@@ -11,3 +11,6 @@ splits:
 normalization: cobbe2020_easy  # or gen_dgrl (the official plot.py constants; differ for jumper/leaper)
 # cap on episode length in rollouts (null = procgen's own limit); tests use small values
 max_episode_steps: null
+# true: test levels may also be training or validation levels (the single-level experiments test on their
+# one training level); otherwise an overlap is refused (gendgrl.config_schema.check_level_splits)
+test_levels_may_overlap: false

@@ -11,6 +11,7 @@ env:
     train: {name: train, start: 1, stop: 2}
     val: {name: val, start: 1, stop: 2}
     test: {name: test, start: 1, stop: 2, any_level: false}
+  test_levels_may_overlap: true  # the paper tests on the training level itself
 dataset:
   selection:
     levels: [1]

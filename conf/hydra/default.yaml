@@ -13,7 +13,10 @@ sweep:
   subdir: ${env.game}/${dataset.name}/${algo.name}${oc.select:protocol.dir_suffix,""}${gendgrl_overrides:${hydra.overrides.task},${hydra.sweeper.params},sweep}/seed${seed}/job${hydra.job.num}
 job:
   chdir: false
-# a multirun prepares the stores its jobs read once, before it launches them (gendgrl/sweep_stores.py)
+# a multirun checks every value first (gendgrl/config_schema.py: one line, exit 2, dry runs included), then
+# prepares the stores its jobs read once, before it launches them (gendgrl/sweep_stores.py)
 callbacks:
+  check_values:
+    _target_: gendgrl.config_schema.CheckSweepValues
   prepare_stores:
     _target_: gendgrl.sweep_stores.PrepareStores

@@ -8,6 +8,7 @@ env:
     train: {name: train, start: 40, stop: 41}
     val: {name: val, start: 40, stop: 41}
     test: {name: test, start: 40, stop: 41, any_level: false}
+  test_levels_may_overlap: true  # the paper tests on the training level itself
 report:
   curve: null
   x: null

@@ -25,10 +25,11 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 import gendgrl
-from gendgrl import hardware
+from gendgrl import config_schema, hardware
 from gendgrl.envs import procgen
 from gendgrl.online import ppo
 from gendgrl.online.collect import collect_episodes
+from gendgrl.runs import ConfigError, remove_unstarted_run_folder
 from gendgrl.utils import atomic_write_json
 
 log = logging.getLogger(__name__)
@@ -36,8 +37,8 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 SELECTORS = ("final", "closest:<ratio>", "all", "<checkpoint file>")
 
 
-class RecipeError(ValueError):
-    pass
+class RecipeError(ConfigError):
+    """A recipe or a source that cannot be collected from (one line, exit 2)."""
 
 
 def _final_checkpoint(cfg: DictConfig) -> Path:
@@ -164,8 +165,8 @@ def _shares(total: int, fractions: list[float]) -> list[int]:
 
 
 def collect(cfg: DictConfig) -> dict[str, Any]:
+    config_schema.check_values(cfg)  # every value's type and range, the levels: before any rollout
     recipe = cfg.recipe
-    procgen.check_game(cfg.env.game)
     split = procgen.LevelSplit.from_config(dict(recipe.levels))
     if (recipe.num_transitions is None) == (recipe.episodes_per_level is None):
         raise RecipeError(f"recipe {recipe.name!r}: set exactly one of num_transitions or episodes_per_level")
@@ -282,8 +283,9 @@ def main() -> None:
     def _main(cfg: DictConfig) -> None:
         try:
             collect(cfg)
-        except hardware.NoGpuError as exc:  # one line that names the likely cause, no traceback
-            log.error("%s", exc)
+        except (hardware.NoGpuError, ConfigError, ppo.CheckpointError) as exc:  # one line, no traceback
+            log.error("%s: %s", type(exc).__name__, exc)
+            remove_unstarted_run_folder(cfg)  # a refused command leaves no log folder behind
             raise SystemExit(2) from None
 
     _main()

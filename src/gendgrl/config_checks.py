@@ -1,12 +1,10 @@
 """Config values that would otherwise fail late (a traceback after the run folder is written) or be ignored.
 
-`gendgrl.train.validate` calls :func:`check_config_values` before anything is loaded or written; a bad value
-is a `ConfigError` (one line, exit 2). Checked here:
+`gendgrl.train.validate` calls :func:`check_config_values` before anything is loaded or written, after the
+value table (gendgrl.config_schema: every value's type and range); a bad value is a `ConfigError` (one
+line, exit 2). Checked here:
 
-* the learning rate (`algo.module.lr`, `algo.webshop_module.lr`): a number in (0, 1];
-* `env.max_episode_steps`: null (the game's own limit) or an integer >= 1;
-* `algo.webshop_module.encoder_layers`: null (every layer) or an integer >= 1 (the encoder's own count is
-  checked when it loads);
+* `algo.webshop_module.encoder_layers`: no more than the encoder has;
 * the keys under `algo`, so a typo in a `+` key is refused instead of ignored. The extension points, the
   keys that may be added with `+`, are:
 
@@ -27,7 +25,6 @@ from __future__ import annotations
 import difflib
 import inspect
 import logging
-import math
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -51,39 +48,14 @@ ALGO_KEYS = {
 }
 MODULE_KEYS = ("module", "webshop_module")
 HYDRA_KEYS = frozenset({"_target_", "_convert_", "_recursive_", "_partial_", "_args_"})
-MAX_LR = 1.0  # above it every optimizer here diverges at once; the paper's rates are 1e-5 .. 5e-4
-_ABSENT = object()
 
 
 def check_config_values(cfg: DictConfig) -> None:
-    """Every check of this module that needs no data (see the module doc)."""
+    """Every check of this module that needs no data (see the module doc); the values' types and ranges
+    are gendgrl.config_schema's."""
     check_algo_keys(cfg)
-    for key in (f"algo.{name}.lr" for name in MODULE_KEYS):
-        lr = OmegaConf.select(cfg, key, default=_ABSENT)
-        if lr is _ABSENT:
-            continue
-        if (
-            isinstance(lr, bool)
-            or not isinstance(lr, int | float)
-            or not (math.isfinite(lr) and 0 < lr <= MAX_LR)
-        ):
-            raise ConfigError(
-                f"{key}={lr!r}: the learning rate must be a number in (0, {MAX_LR:g}] (the paper's Procgen "
-                f"runs use 1e-4 to 5e-4), e.g. {key}=5e-4"
-            )
-    steps = OmegaConf.select(cfg, "env.max_episode_steps", default=None)
-    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
-        raise ConfigError(
-            f"env.max_episode_steps={steps!r}: must be an integer >= 1 (steps before an evaluation episode "
-            "is cut), or null for the game's own limit"
-        )
     layers = OmegaConf.select(cfg, "algo.webshop_module.encoder_layers", default=None)
-    if layers is not None and (isinstance(layers, bool) or not isinstance(layers, int) or layers < 1):
-        raise ConfigError(
-            f"algo.webshop_module.encoder_layers={layers!r}: must be an integer >= 1 (keep the encoder's "
-            "first N layers; MiniLM has 6), or null for all of them"
-        )
-    if layers is not None:  # an integer >= 1: no more than the encoder has
+    if layers is not None:  # an integer >= 1 (config_schema): no more than the encoder has
         from gendgrl.models.text import encoder_layer_count
 
         encoder = str(OmegaConf.select(cfg, "algo.webshop_module.encoder", default="minilm"))

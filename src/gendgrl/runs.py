@@ -36,6 +36,10 @@ class ConfigError(ValueError):
     """A bad configuration value; the message names it and says what to pass instead."""
 
 
+class RunFolderBusy(ConfigError):
+    """Another live process trains in the run folder: its folder and its log are not this process's."""
+
+
 # ------------------------------------------------------------------------------------------ run folder names
 
 # Override keys a run folder's name leaves out: what its path already says (game, dataset, algorithm,
@@ -136,7 +140,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
 
 def check_run_config(cfg: DictConfig) -> None:
-    """The run-level values: seed, final evaluation, epochs, distribution mode, overwrite, preemption."""
+    """What the value table (gendgrl.config_schema) cannot say: an experiment of another command, a
+    variant's name, the preemption signals."""
     command = cfg.get("command")
     if command and command != "gendgrl-train":  # e.g. conf/experiment/ppo_reference.yaml
         experiment = OmegaConf.select(cfg, "report.experiment") or "<experiment>"
@@ -144,32 +149,7 @@ def check_run_config(cfg: DictConfig) -> None:
             f"experiment={experiment} is not trained offline: run it with `{command} -m "
             f"+experiment={experiment}`"
         )
-    seed = cfg.seed
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
-        raise ConfigError(f"seed={seed!r}: the seed must be an integer in [0, {MAX_SEED}], e.g. seed=0")
-    for key in ("final_eval.episodes", "final_eval.num_envs"):
-        value = OmegaConf.select(cfg, key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ConfigError(f"{key}={value!r}: must be an integer >= 1 (the paper evaluates 100 episodes)")
-    _check_counts(cfg)
     check_algo_name(cfg)
-    max_epochs = OmegaConf.select(cfg, "trainer.max_epochs")
-    if max_epochs is not None and (not isinstance(max_epochs, int) or (max_epochs < 1 and max_epochs != -1)):
-        raise ConfigError(
-            f"trainer.max_epochs={max_epochs!r}: must be >= 1 (or -1: until early stopping); "
-            "a run of 0 epochs has no checkpoint to evaluate"
-        )
-    if cfg.env.name == "procgen":
-        from gendgrl.envs.procgen import DISTRIBUTION_MODES
-
-        if cfg.env.distribution_mode not in DISTRIBUTION_MODES:
-            raise ConfigError(
-                f"env.distribution_mode={cfg.env.distribution_mode!r}: valid modes are "
-                f"{', '.join(DISTRIBUTION_MODES)} (the paper uses easy)"
-            )
-    overwrite = cfg.get("overwrite", False)
-    if not isinstance(overwrite, bool):
-        raise ConfigError(f"overwrite={overwrite!r}: must be true or false")
     from gendgrl.callbacks.preemption import parse_signals
 
     try:
@@ -192,38 +172,6 @@ def check_algo_name(cfg: DictConfig) -> None:
         raise ConfigError(
             f"algo={choice}: its file sets name: {name!r}, another algorithm's name; a variant needs its "
             f"own, e.g. `name: {str(choice).rsplit('/', 1)[-1]}` in algo/{choice}.yaml (below its defaults)"
-        )
-
-
-def _is_count(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
-
-
-# counts that otherwise fail deep inside the data loader or a callback's constructor (a traceback), or,
-# for steps_per_epoch=0, silently mean "a full pass": key -> what the value is for
-_COUNTS = {
-    "dataset.batch_size": "transitions per batch",
-    "dataset.steps_per_epoch": "training steps per epoch, or null for one pass over the data",
-    "callbacks.online_evaluation.episodes": "validation episodes per evaluation",
-    "callbacks.online_evaluation.num_envs": "parallel validation environments",
-    "callbacks.online_evaluation.every_n_epochs": "epochs between validations",
-}
-
-
-_ABSENT = object()
-
-
-def _check_counts(cfg: DictConfig) -> None:
-    for key, meaning in _COUNTS.items():
-        value = OmegaConf.select(cfg, key, default=_ABSENT)
-        if value is _ABSENT or (value is None and key == "dataset.steps_per_epoch"):
-            continue  # not this dataset's or callback's key (or a removed callback); null = a full pass
-        if not _is_count(value):
-            raise ConfigError(f"{key}={value!r}: must be an integer >= 1 ({meaning})")
-    threads = cfg.get("threads")
-    if threads is not None and not (isinstance(threads, int) and not isinstance(threads, bool)):
-        raise ConfigError(
-            f"threads={threads!r}: must be an integer >= 1, or null (one per CPU this process may use)"
         )
 
 
@@ -292,13 +240,24 @@ def claim_run_folder(out: str | Path) -> None:
     except BlockingIOError:
         holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
         os.close(fd)
-        raise ConfigError(
+        raise RunFolderBusy(
             f"another process (pid {holder}) is training in {out}: wait for it to end (then resume with "
             "ckpt_path=last), or pass another paths.output_dir or seed"
         ) from None
     os.ftruncate(fd, 0)
     os.pwrite(fd, str(os.getpid()).encode(), 0)
     _claimed[key] = fd
+
+
+def stop_logging_into(folder: str | Path) -> None:
+    """Close the log files this process writes inside `folder` (Hydra's `train.log`): a run refused because
+    another process trains there must not write its error into that run's log."""
+    folder = Path(folder).resolve()
+    for handler in list(logging.getLogger().handlers):
+        name = getattr(handler, "baseFilename", None)
+        if name and Path(name).resolve().is_relative_to(folder):
+            logging.getLogger().removeHandler(handler)
+            handler.close()
 
 
 def clean_run_folder(out: Path) -> list[str]:

@@ -16,8 +16,7 @@ from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import gendgrl
-from gendgrl import config_checks, hardware, quiet, runs
-from gendgrl.envs import procgen
+from gendgrl import config_checks, config_schema, hardware, quiet, runs
 from gendgrl.evaluation import evaluate_splits, generalization_gap, print_summary
 from gendgrl.runs import ConfigError
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path, seed_everything
@@ -29,21 +28,11 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-SUPPORTED_ENVS = ("procgen", "webshop")
 
 
 def validate(cfg: DictConfig) -> type:
     """Everything that can be checked without loading data; returns the algorithm class."""
-    if cfg.env.name not in SUPPORTED_ENVS:
-        raise ConfigError(f"unknown env {cfg.env.name!r}; valid choices: {', '.join(SUPPORTED_ENVS)}")
-    if cfg.env.name == "procgen":
-        try:
-            procgen.check_game(cfg.env.game)
-        except ValueError as err:
-            raise ConfigError(f"env.game: {err}") from None
-        if cfg.env.normalization not in procgen.NORMALIZATION:
-            valid = ", ".join(procgen.NORMALIZATION)
-            raise ConfigError(f"unknown env.normalization {cfg.env.normalization!r}; valid: {valid}")
+    config_schema.check_values(cfg)  # every value's type and range, the level splits (one table)
     if cfg.env.name == "webshop":  # env.search, env.tagger: before any catalogue is loaded
         from gendgrl.envs.webshop.factory import WebShopConfigError, check_env
 
@@ -66,10 +55,8 @@ def validate(cfg: DictConfig) -> type:
     for split in cfg.final_eval.splits:
         if split not in cfg.env.splits:
             raise ConfigError(f"final_eval.splits has {split!r}; env.splits defines {list(cfg.env.splits)}")
-    if cfg.final_eval.checkpoint not in ("best", "last"):
-        raise ConfigError("final_eval.checkpoint must be 'best' or 'last'")
-    runs.check_run_config(cfg)  # seed, final_eval counts, epochs, distribution mode, overwrite, signals
-    config_checks.check_config_values(cfg)  # lr, env.max_episode_steps, typo'd keys under algo
+    runs.check_run_config(cfg)  # an experiment of another command, a variant's name, signals
+    config_checks.check_config_values(cfg)  # typo'd keys under algo, encoder_layers against the encoder
     return algo_cls
 
 
@@ -109,9 +96,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     quiet.lightning_logs_once()  # Lightning came after Hydra's logging: its lines print once, in train.log
     algo_cls = validate(cfg)
-    accelerator, precision, threads = resolve_hardware(cfg)  # before any data is loaded: a bad value fails
     out = Path(cfg.paths.output_dir)
-    runs.claim_run_folder(out)  # one process per run folder, before overwrite may remove anything
+    # one process per run folder, before overwrite may remove anything and before this process logs a line
+    # (a refused second run writes nothing into the live run's train.log)
+    runs.claim_run_folder(out)
+    accelerator, precision, threads = resolve_hardware(cfg)  # before any data is loaded: a bad value fails
     results_path = out / "results.json"
     if cfg.get("overwrite", False):
         if cfg.ckpt_path is not None:
@@ -299,6 +288,10 @@ def main(cfg: DictConfig) -> float | None:
         log.error("%s", exc)
         raise SystemExit(exc.exit_code) from None
     except runs.USER_ERRORS as exc:  # bad input or a NaN loss: one line that names it, no traceback
+        if isinstance(exc, runs.RunFolderBusy):  # the folder and its train.log are the live run's
+            runs.stop_logging_into(cfg.paths.output_dir)
+            log.error("%s: %s", type(exc).__name__, exc)
+            raise SystemExit(2) from None
         log.error("%s: %s", type(exc).__name__, exc)
         runs.remove_unstarted_run_folder(cfg)  # a refused command leaves no run folder behind
         raise SystemExit(2) from None

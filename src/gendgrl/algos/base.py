@@ -16,9 +16,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from gendgrl.config_schema import ACTION_SELECTION
 from gendgrl.models.impala import architecture_record, frames_to_float, restore_architecture
-
-ACTION_SELECTION = ("greedy", "sample", "epsilon_greedy")
 
 
 def _linear_in_fp32(layer: nn.Linear, x: torch.Tensor) -> torch.Tensor:

@@ -19,10 +19,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from gendgrl.algos.base import OfflineAlgorithm
+from gendgrl.config_schema import ENCODERS, TARGET_UPDATES
 from gendgrl.models.impala import ImpalaEncoder, check_residual_block, linear_head
-
-TARGET_UPDATES = ("hard", "polyak")
-ENCODERS = ("impala", "small")
 
 
 class SmallEncoder(nn.Module):

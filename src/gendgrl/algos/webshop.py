@@ -48,11 +48,12 @@ from gendgrl.algos.base import OfflineAlgorithm, select_actions
 from gendgrl.algos.bcq import BCQ, check_threshold
 from gendgrl.algos.cql import conservative_penalty
 from gendgrl.algos.qlearning import QLearningAlgorithm, gather
+from gendgrl.config_schema import (
+    STEP_SCHEDULES,
+    TEXT_ACTION_SELECTION,
+    TEXT_TARGET_UPDATES,
+)
 from gendgrl.models.text import MAX_ACTION_TOKENS, TextChoiceScorer, choice_inputs, load_tokenizer
-
-TEXT_TARGET_UPDATES = ("webshop", "hard", "polyak")
-TEXT_ACTION_SELECTION = ("greedy", "sample")
-STEP_SCHEDULES = ("lightning", "original")
 
 
 def steps_optimizer(batch_idx: int, num_batches: float, accumulation: int, schedule: str) -> bool:

@@ -21,9 +21,9 @@ import math
 import torch
 from torch import nn
 
-log = logging.getLogger(__name__)
+from gendgrl.config_schema import RESIDUAL_BLOCKS  # the choices, declared once with the config's values
 
-RESIDUAL_BLOCKS = ("official", "textbook")
+log = logging.getLogger(__name__)
 #: what checkpoints without an architecture record were trained with (the only variant before the choice)
 LEGACY_RESIDUAL_BLOCK = "textbook"
 

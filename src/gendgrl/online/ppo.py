@@ -30,7 +30,7 @@ from torch import nn
 from torch.distributions import Categorical
 
 import gendgrl
-from gendgrl import hardware
+from gendgrl import config_schema, hardware
 from gendgrl.envs import procgen
 from gendgrl.evaluation import evaluate_splits, generalization_gap, print_summary
 from gendgrl.models.impala import (
@@ -40,6 +40,7 @@ from gendgrl.models.impala import (
     frames_to_float,
     linear_head,
 )
+from gendgrl.runs import ConfigError, remove_unstarted_run_folder
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, seed_everything
 
 log = logging.getLogger(__name__)
@@ -474,14 +475,14 @@ def hyperparameters(cfg) -> PPOHyperparameters:
     values = {k: cfg.ppo[k] for k in PPOHyperparameters.__dataclass_fields__ if k in cfg.ppo}
     unknown = set(cfg.ppo) - set(PPOHyperparameters.__dataclass_fields__)
     if unknown:
-        raise ValueError(
+        raise ConfigError(
             f"unknown ppo settings {sorted(unknown)}; "
             f"valid: {sorted(PPOHyperparameters.__dataclass_fields__)}"
         )
     hp = PPOHyperparameters(**values)
     hp.total_env_steps = int(float(hp.total_env_steps))
     if hp.batch_size % hp.num_minibatches:
-        raise ValueError(
+        raise ConfigError(
             f"num_envs x num_steps = {hp.batch_size} is not divisible by num_minibatches={hp.num_minibatches}"
         )
     return hp
@@ -516,22 +517,20 @@ def train_ppo(cfg) -> dict[str, Any]:
     from omegaconf import OmegaConf
     from torch.utils.tensorboard import SummaryWriter
 
-    procgen.check_game(cfg.env.game)
-    if cfg.env.normalization not in procgen.NORMALIZATION:
-        raise ValueError(
-            f"unknown env.normalization {cfg.env.normalization!r}; valid: {', '.join(procgen.NORMALIZATION)}"
-        )
+    config_schema.check_values(cfg)  # every value's type and range, the level splits: before any file
     hp = hyperparameters(cfg)
     out = Path(cfg.paths.output_dir)
     train_split = procgen.LevelSplit.from_config(dict(cfg.env.splits.train))
     if train_split.any_level:
-        raise ValueError("env.splits.train must be a level range, not any_level")
+        raise ConfigError("env.splits.train must be a level range, not any_level")
     if (out / "results.json").exists() and not cfg.overwrite:
-        raise ValueError(
+        raise ConfigError(
             f"{out} already holds a finished PPO run; pass overwrite=true or another output folder"
         )
     if (out / "last.pt").exists() and not (cfg.resume or cfg.overwrite):
-        raise ValueError(f"{out} holds an unfinished PPO run: pass resume=true to continue or overwrite=true")
+        raise ConfigError(
+            f"{out} holds an unfinished PPO run: pass resume=true to continue or overwrite=true"
+        )
     accelerator = resolve_device(cfg)  # before any env or network is built
     device = accelerator.device
     precision = resolve_precision(cfg.precision, device)
@@ -694,8 +693,9 @@ def main() -> None:
     def _main(cfg) -> float:
         try:
             results = train_ppo(cfg)
-        except hardware.NoGpuError as exc:  # one line that names the likely cause, no traceback
-            log.error("%s", exc)
+        except (hardware.NoGpuError, ConfigError, CheckpointError) as exc:  # one line, no traceback
+            log.error("%s: %s", type(exc).__name__, exc)
+            remove_unstarted_run_folder(cfg)  # a refused command leaves no run folder behind
             raise SystemExit(2) from None
         return results["splits"]["test"]["normalized_mean"] if "test" in results["splits"] else 0.0
 
