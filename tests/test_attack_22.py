@@ -189,9 +189,9 @@ def test_a_store_without_checksums_says_so(raw, tmp_path, capsys, monkeypatch):
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("algo.module.lr=-1", r"algo.module.lr=-1: the learning rate must be a number in \(0, 1\]"),
-        ("algo.module.lr=1e38", r"algo.module.lr=1e\+38: the learning rate must be"),
-        ("algo.module.lr=nan", r"algo.module.lr=nan: the learning rate must be"),
+        ("algo.module.lr=-1", r"algo.module.lr=-1: must be a finite number in \(0, 1\] \(the learning rate"),
+        ("algo.module.lr=1e38", r"algo.module.lr=1e\+38: must be a finite number in \(0, 1\]"),
+        ("algo.module.lr=nan", r"algo.module.lr=nan: must be a finite number in \(0, 1\]"),
         ("env.max_episode_steps=0", r"env.max_episode_steps=0: must be an integer >= 1 .* or null"),
         ("+algo.learning_rat=0.1", r"algo.learning_rat: not a key of an algorithm's config .* algo.module"),
         ("+algo.module.learning_rat=0.1", r"algo.module.learning_rat: BC has no parameter 'learning_rat'"),

@@ -98,7 +98,7 @@ def test_after_fit_the_signal_handlers_from_before_fit_are_back(tmp_path):
         ("callbacks.online_evaluation.episodes=0", "callbacks.online_evaluation.episodes=0: must be"),
         ("callbacks.online_evaluation.num_envs=-1", "callbacks.online_evaluation.num_envs=-1: must be"),
         ("callbacks.online_evaluation.every_n_epochs=0", "every_n_epochs=0: must be an integer >= 1"),
-        ("threads=abc", "threads='abc': must be an integer >= 1, or null"),
+        ("threads=abc", r"threads='abc': must be an integer >= 1 .*, or null"),
     ],
 )
 def test_bad_counts_fail_before_any_work(tmp_path, override, message):
@@ -162,7 +162,7 @@ def test_a_second_process_cannot_train_in_a_run_folder_in_use(tmp_path):
 
 
 def test_an_unknown_game_is_a_config_error_listing_the_games(tmp_path):
-    with pytest.raises(ConfigError, match="env.game: unknown Procgen game 'notagame'; valid games: bigfish"):
+    with pytest.raises(ConfigError, match="env.game='notagame': must be one of bigfish"):
         train(tiny_config(tmp_path, "env.game=notagame"))
     assert not (tmp_path / "run").exists()
 

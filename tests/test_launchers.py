@@ -289,12 +289,12 @@ def test_packed_runs_in_one_local_job_a_failing_one_leaves_the_other_finished(tm
         "trainer.max_epochs=1",
         "logger=none",
         "~callbacks.learning_rate_monitor",
-        "algo.module.lr=0.0005,-1",
+        "final_eval.splits=[train],[nosuch]",  # the second run fails at its start
     ]
     done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
     output = done.stdout + done.stderr
     assert done.returncode != 0 and "1 of 2 runs failed" in output, output
-    assert re.search(r"#1 algo\.module\.lr=-1: .*learning rate", output, re.IGNORECASE), output
+    assert re.search(r"#1 final_eval\.splits=\[nosuch\]: .*final_eval\.splits has 'nosuch'", output, re.IGNORECASE), output
     (result,) = sweep.rglob("results.json")
     assert result.parent.name == "job0" and json.loads(result.read_text())["epochs_trained"] == 1
     logs = sorted(p.name for p in (sweep / ".submitit").rglob("*_run*_log.out"))

@@ -18,11 +18,11 @@ from gendgrl.train import ConfigError, train
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("seed=-1", r"seed=-1: the seed must be an integer in \[0, "),
+        ("seed=-1", r"seed=-1: must be an integer in \[0, "),
         ("final_eval.episodes=0", "final_eval.episodes=0: must be an integer >= 1"),
         ("final_eval.num_envs=0", "final_eval.num_envs=0: must be an integer >= 1"),
-        ("env.distribution_mode=medium", "env.distribution_mode='medium': valid modes are easy, hard"),
-        ("trainer.max_epochs=0", "trainer.max_epochs=0: must be >= 1"),
+        ("env.distribution_mode=medium", "env.distribution_mode='medium': must be one of easy, hard"),
+        ("trainer.max_epochs=0", "trainer.max_epochs=0: must be an integer >= 1"),
         ("preemption.signals=[SIGFOO]", "preemption.signals has 'SIGFOO'"),
     ],
 )

@@ -40,6 +40,8 @@ TEXT_TARGET_UPDATES = ("webshop", "hard", "polyak")
 ENCODERS = ("impala", "small")
 RESIDUAL_BLOCKS = ("official", "textbook")
 STEP_SCHEDULES = ("lightning", "original")
+# PPO's and the collector's inference precision (auto = bf16 only where native: AMX/AVX512-BF16, GPU >= sm80)
+POLICY_PRECISIONS = ("auto", "bf16", "fp32")
 MAX_LEVEL = 2**31 - 1  # procgen level seeds are int32 (gendgrl.envs.procgen.MAX_LEVEL)
 _ABSENT = object()
 _INTERVAL = re.compile(r"^\s*([\[(])\s*(-?inf|[-+0-9.e]+)\s*,\s*(-?inf|[-+0-9.e]+)\s*([\])])\s*$")
@@ -267,6 +269,11 @@ SCHEMA: dict[str, Rule] = {
     "format": Choice(("npz", "npy"), "the episode container"),
     "obs_layout": Choice(("hwc", "chw")),
     "obs_dtype": Choice(("uint8", "float32")),
+    "compress": Bool("compress the episode files"),
+    "finish_running": Bool("keep the episodes running at the size limit"),
+    "build_store": Bool("convert the episodes into a store right away"),
+    "progress": Bool("show a progress bar"),
+    "precision": Choice(POLICY_PRECISIONS, "the policy's precision (collect.py, PPO)"),
     "recipe.num_transitions": Int(meaning="transitions to collect", null="episodes_per_level", float_ok=True),
     "recipe.episodes_per_level": Int(meaning="episodes per level", null="num_transitions"),
     # ----- PPO (conf/ppo.yaml)
@@ -395,7 +402,7 @@ def sweep_values(config: DictConfig) -> list[tuple[str, Any]]:
     arguments = [f"{k}={v}" for k, v in params.items()] + list(config.hydra.overrides.task)
     pairs = []
     for override in OverridesParser.create().parse_overrides(arguments):
-        if override.is_delete() or override.is_package_rename():
+        if override.is_delete():
             continue
         try:
             values = list(override.sweep_iterator()) if override.is_sweep_override() else [override.value()]

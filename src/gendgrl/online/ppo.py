@@ -47,7 +47,7 @@ log = logging.getLogger(__name__)
 CONF_DIR = Path(__file__).resolve().parents[3] / "conf"
 ARCH_NAME = "impala_actor_critic"
 CHECKPOINT_FORMAT = "gendgrl-ppo"
-PRECISIONS = ("auto", "bf16", "fp32")  # auto = bf16 only where it is native: AMX / AVX512-BF16, GPU >= sm80
+PRECISIONS = config_schema.POLICY_PRECISIONS  # declared once, with the config values
 
 
 _LEGACY_LOGGED: set[str] = set()  # checkpoints whose legacy block was already reported (once per path)

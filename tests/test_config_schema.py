@@ -1,0 +1,292 @@
+"""Every user-settable value is declared once (gendgrl.config_schema.SCHEMA) and checked at start-up, before
+any file is written, for train.py, collect.py, PPO and multiruns (the launchers' dry run included): one line
+that names the key, the value and the valid range, exit 2 (issue 32: "late", "silent, configs" and the
+constructor-only checks of "unclear")."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from tiny_runs import CONF_DIR, TINY, tiny_config
+
+from gendgrl import config_schema
+from gendgrl.config_schema import SCHEMA, check_sweep, check_values
+from gendgrl.runs import ConfigError
+from gendgrl.train import train
+
+REPO = Path(__file__).resolve().parents[1]
+
+# (overrides, the message's start): every case of issue 32 that a training run met late or not at all
+TRAIN_CASES = [
+    (["algo=cql", "algo.module.alpha=-5"], r"algo.module.alpha=-5: must be a finite number >= 0 \(CQL"),
+    (["algo=cql", "algo.module.alpha=nan"], r"algo.module.alpha=nan: must be a finite number >= 0"),
+    (["algo=iql", "algo.module.beta=-3"], r"algo.module.beta=-3: must be a finite number >= 0 \(IQL"),
+    (["algo=iql", "algo.module.max_weight=-1"], r"algo.module.max_weight=-1: must be a finite number > 0"),
+    (
+        ["algo=iql", "algo.module.expectile=1.5"],
+        r"algo.module.expectile=1.5: must be a finite number in \(0, 1\)",
+    ),
+    (
+        ["algo=bcq", "algo.module.threshold=1.5"],
+        r"algo.module.threshold=1.5: must be a finite number in \[0, 1\)",
+    ),
+    (["algo=dt", "algo.module.context_len=0"], r"algo.module.context_len=0: must be an integer >= 1"),
+    (["algo=bct", "algo.module.context_len=0"], r"algo.module.context_len=0: must be an integer >= 1"),
+    (["algo=cql", "algo.module.tau=2"], r"algo.module.tau=2: must be a finite number in \(0, 1\]"),
+    (
+        ["algo=cql", "algo.module.target_update_freq=0"],
+        r"algo.module.target_update_freq=0: must be an integer >= 1",
+    ),
+    (
+        ["algo.module.action_selection=gredy"],
+        r"algo.module.action_selection='gredy': must be one of greedy, sample",
+    ),
+    (["algo=cql", "algo.module.gamma=1.5"], r"algo.module.gamma=1.5: must be a finite number in \[0, 1\]"),
+    (["algo=iql", "algo.module.gamma=-1"], r"algo.module.gamma=-1: must be a finite number in \[0, 1\]"),
+    (["algo.module.epsilon=5"], r"algo.module.epsilon=5: must be a finite number in \[0, 1\]"),
+    (["algo.module.hidden=0"], r"algo.module.hidden=0: must be an integer >= 1"),
+    (["algo.module.lr=-1"], r"algo.module.lr=-1: must be a finite number in \(0, 1\]"),
+    (["algo.module.lr=inf"], r"algo.module.lr=inf: must be a finite number in \(0, 1\]"),
+    (
+        ["dataset.selection.num_transitions=0"],
+        r"dataset.selection.num_transitions=0: must be an integer >= 1",
+    ),
+    (["final_eval.checkpoint=best2"], r"final_eval.checkpoint='best2': must be one of best, last"),
+    (["env.game=notagame"], r"env.game='notagame': must be one of bigfish, .* \(a Procgen game\)"),
+    (["overwrite=yes"], r"overwrite='yes': must be true or false"),
+    # level splits: order (a reversed test split used to fail after Trainer.fit) and overlap
+    (
+        ["env.splits.test.start=300", "env.splits.test.stop=260"],
+        r"env.splits.test: start=300 must be below stop=260 \(the levels are \[start, stop\)\)",
+    ),
+    (
+        ["env.splits.val.start=260", "env.splits.val.stop=250"],
+        r"env.splits.val: start=260 must be below stop=250",
+    ),
+    (
+        ["env.splits.train.start=200", "env.splits.train.stop=0"],
+        r"env.splits.train: start=200 must be below stop=0",
+    ),
+    (["env.splits.test.start=-1"], r"env.splits.test.start=-1: must be an integer in \[0, 2147483647\]"),
+    (
+        ["env.splits.test.start=0"],
+        r"env.splits.test=\[0, inf\) overlaps env.splits.train=\[0, 200\): .* env.splits.test.start=250, or "
+        "protocol=paper",
+    ),
+    (
+        ["env.splits.test.start=220"],
+        r"env.splits.test=\[220, inf\) overlaps env.splits.val=\[200, 250\)",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"), TRAIN_CASES, ids=lambda x: " ".join(x) if isinstance(x, list) else ""
+)
+def test_a_bad_value_is_refused_before_anything_is_written(tmp_path, overrides, message):
+    with pytest.raises(ConfigError, match=message) as refused:
+        train(tiny_config(tmp_path, *overrides))
+    assert "\n" not in str(refused.value)
+    assert sorted(os.listdir(tmp_path)) == []  # no run folder, no config_resolved.yaml, no data
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["protocol=paper", "env.splits.test.start=0"],  # the official any-level test includes train levels
+        ["env.splits.test.any_level=true"],
+        ["experiment=single_level_1_expert", "algo=bc"],  # train = val = test = level 1, as in the paper
+        ["mini_condition=level40_mixed"],
+        ["env.splits.test.start=0", "env.test_levels_may_overlap=true"],
+        ["algo=cql", "algo.module.alpha=0", "algo.module.gamma=1", "algo.module.tau=1"],  # range ends
+        ["algo=dt", "algo.module.decay_tokens=1e6", "algo.module.target_return=-3.5"],
+        ["trainer.max_epochs=-1", "algo.module.lr=1"],
+    ],
+)
+def test_what_the_paper_and_the_defaults_use_is_accepted(tmp_path, overrides):
+    check_values(tiny_config(tmp_path, *overrides))
+
+
+@pytest.mark.parametrize("algo", ["bc", "bcq", "bct", "cql", "dt", "iql"])
+def test_every_value_an_algorithm_file_sets_has_a_rule(tmp_path, algo):
+    """The table covers each algorithm's own keys (conf/algo/<algo>.yaml): a new constructor parameter set in
+    a config file needs its line in SCHEMA."""
+    module = OmegaConf.to_container(tiny_config(tmp_path, f"algo={algo}").algo.module, resolve=True)
+    unruled = [k for k in module if not k.startswith("_") and f"algo.module.{k}" not in SCHEMA]
+    assert unruled == [], f"add rules for {unruled} to gendgrl.config_schema.SCHEMA"
+
+
+def test_every_value_the_ppo_and_collect_configs_set_has_a_rule():
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        ppo, collect = compose(config_name="ppo"), compose(config_name="collect")
+    free = {"task_name", "ppo_run", "checkpoint", "out_dir", "store_dir", "device"}  # paths; hardware.py
+    for cfg in (ppo, collect):
+        for group in ("ppo", "model", "checkpoint", "final_eval", "recipe"):
+            node = cfg.get(group)
+            if OmegaConf.is_dict(node):
+                keys = [
+                    f"{group}.{k}"
+                    for k in node
+                    if k not in ("splits", "name", "category", "sources", "levels")
+                ]
+                assert [k for k in keys if k not in SCHEMA] == []
+        top = [k for k, v in cfg.items() if not OmegaConf.is_dict(v) and k not in free]
+        assert [k for k in top if k not in SCHEMA] == []
+
+
+def _ppo_config(tmp_path, *overrides):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose(config_name="ppo", overrides=[f"paths.output_dir={tmp_path / 'run'}", *overrides])
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("ppo.gamma=1.5", r"ppo.gamma=1.5: must be a finite number in \[0, 1\]"),
+        ("ppo.lr=-1", r"ppo.lr=-1: must be a finite number in \(0, 1\]"),
+        ("model.hidden=0", r"model.hidden=0: must be an integer >= 1"),
+        ("ppo.num_envs=0", r"ppo.num_envs=0: must be an integer >= 1"),
+        ("model.channels=[16,0,32]", r"model.channels=\[16, 0, 32\]: must be a list of integers >= 1"),
+        ("env.game=notagame", r"env.game='notagame': must be one of bigfish"),
+        ("env.splits.test.start=100", r"env.splits.test=\[100, inf\) overlaps env.splits.train=\[0, 200\)"),
+    ],
+)
+def test_ppo_refuses_a_bad_value_before_its_run_folder_is_written(tmp_path, override, message):
+    from gendgrl.online.ppo import train_ppo
+
+    with pytest.raises(ConfigError, match=message):
+        train_ppo(_ppo_config(tmp_path, override))
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("recipe.num_transitions=0", r"recipe.num_transitions=0: must be an integer >= 1"),
+        ("num_envs=0", r"num_envs=0: must be an integer >= 1"),
+        ("format=zip", r"format='zip': must be one of npz, npy"),
+        ("recipe.levels.stop=-3", r"recipe.levels.stop=-3: must be an integer in \[1, "),
+    ],
+)
+def test_collect_refuses_a_bad_value_before_any_rollout(tmp_path, override, message):
+    from gendgrl.collect import collect
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(
+            config_name="collect",
+            overrides=[f"paths.data_dir={tmp_path}", f"paths.output_dir={tmp_path / 'log'}", override],
+        )
+    with pytest.raises(ConfigError, match=message):
+        collect(cfg)
+    assert sorted(os.listdir(tmp_path)) == []
+
+
+# ------------------------------------------------------------------------------------------ multiruns
+
+
+def _sweep_config(*overrides: str, config_name: str = "train"):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose(config_name=config_name, overrides=list(overrides), return_hydra_config=True)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            ["hydra/launcher=slurm", "hydra.launcher.gpus_per_node=-1"],
+            r"hydra.launcher.gpus_per_node=-1: must be",
+        ),
+        (
+            ["hydra/launcher=slurm", "hydra.launcher.timeout_min=-5"],
+            r"hydra.launcher.timeout_min=-5: must be",
+        ),
+        (
+            ["hydra/launcher=slurm", "hydra.launcher.array_parallelism=0"],
+            r"array_parallelism=0: must be an integer",
+        ),
+        (
+            ["hydra/launcher=local", "hydra.launcher.n_jobs=0"],
+            r"hydra.launcher.n_jobs=0: must be an integer >= 1",
+        ),
+        (["hydra/launcher=slurm", "env.game=notagame"], r"env.game='notagame': must be one of"),
+        (["hydra/launcher=slurm", "algo.module.lr=-1"], r"algo.module.lr=-1: must be"),
+    ],
+)
+def test_a_multirun_checks_its_launcher_and_job_values_first(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        check_sweep(_sweep_config(*overrides))
+
+
+def test_a_swept_bad_value_is_found_without_composing_the_jobs(monkeypatch):
+    cfg = _sweep_config("hydra/launcher=slurm")
+    cfg.hydra.overrides.task = ["algo.module.lr=1e-4,-1", "seed=range(0,3)", "+algo.module.alpha=1,2"]
+    with pytest.raises(ConfigError, match=r"algo.module.lr=-1: must be a finite number in \(0, 1\]"):
+        check_sweep(cfg)
+    cfg.hydra.overrides.task = ["algo.module.lr=1e-4,5e-4", "seed=range(0,3)", "algo=glob(*)"]
+    check_sweep(cfg)
+
+
+def test_a_slurm_dry_run_with_a_bad_value_is_one_line_and_exit_2(tmp_path):
+    """It used to print a plan of "-3 GPUs, -12.0 GPU-hours" and exit 0."""
+    sweep = tmp_path / "sweep"
+    command = [
+        sys.executable, str(REPO / "train.py"), "-m", "hydra/launcher=slurm", "hydra.launcher.dry_run=true",
+        "hydra.launcher.gpus_per_node=-1", f"hydra.sweep.dir={sweep}", "dataset=synthetic", "seed=0,1",
+    ]  # fmt: skip
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
+    output = done.stdout + done.stderr
+    assert done.returncode == 2, output
+    assert "hydra.launcher.gpus_per_node=-1: must be an integer >= 0" in output
+    assert "Traceback" not in output and "GPU-hours" not in output
+    assert not sweep.exists()
+
+
+def test_a_bad_value_on_the_command_line_exits_2_and_leaves_no_run_folder(tmp_path):
+    run = tmp_path / "run"
+    command = [
+        sys.executable, str(REPO / "train.py"), *TINY, "algo=cql", "algo.module.alpha=nan",
+        f"hydra.run.dir={run}", f"paths.data_dir={tmp_path / 'data'}",
+    ]  # fmt: skip
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
+    output = (done.stdout + done.stderr).strip()
+    assert done.returncode == 2, output
+    assert output.count("\n") == 0 and "algo.module.alpha=nan: must be a finite number >= 0" in output
+    assert sorted(os.listdir(tmp_path)) == []
+
+
+def test_a_refused_second_run_writes_nothing_into_the_live_runs_folder(tmp_path):
+    """A second training of a folder in use wrote its error into the first one's train.log, and would
+    remove the live run's folder while it held only .hydra/ and train.log."""
+    from gendgrl.runs import claim_run_folder
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "train.log").write_text("the first run's log\n")
+    claim_run_folder(run)  # this process is the first run
+    command = [
+        sys.executable, str(REPO / "train.py"), *TINY,
+        f"hydra.run.dir={run}", f"paths.data_dir={tmp_path / 'data'}",
+    ]  # fmt: skip
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
+    output = done.stdout + done.stderr
+    assert done.returncode == 2, output
+    assert f"another process (pid {os.getpid()}) is training in {run}" in output
+    assert (run / "train.log").read_text() == "the first run's log\n"
+    assert not (tmp_path / "data").exists()
+
+
+def test_the_rules_say_their_range(tmp_path):
+    rule = config_schema.Int("[1, inf)", "epochs", also=(-1,), null="no limit")
+    assert rule.problem("k", 0) == "k=0: must be an integer >= 1 (epochs), or -1, or null (no limit)"
+    assert rule.problem("k", -1) is None and rule.problem("k", None) is None and rule.problem("k", 3) is None
+    assert rule.problem("k", True) and rule.problem("k", 2.0) and rule.problem("k", "3")
+    assert config_schema.Int("[1, inf)", float_ok=True).problem("k", 1e6) is None
+    assert (
+        config_schema.Float("(0, 1]").problem("k", float("nan")) == "k=nan: must be a finite number in (0, 1]"
+    )
