@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 from collections import defaultdict
 from datetime import datetime
 from pathlib import Path
@@ -136,11 +137,13 @@ def measure(sweep: Path) -> dict:
             not_counted.append(f"{rel} (no train.log)")
             continue
         try:
-            cells[_cell(rel)].append(run_seconds(run))
+            seconds = run_seconds(run)
         except TimeZoneError:
             raise
         except StudyTimeError as exc:
             not_counted.append(f"{rel} ({exc})")
+            continue
+        cells[_cell(rel)].append(seconds)  # only now: a cell of runs that were not counted is not a cell
     return {
         "sweep": recorded_path(sweep),
         "cells": {cell: {"runs": len(s), "mean_minutes": sum(s) / len(s) / 60} for cell, s in cells.items()},
@@ -160,6 +163,12 @@ def _writable(path: Path) -> str | None:
     return None
 
 
+def _fail(message: str) -> None:
+    """One line on stderr, exit 2: the command's input is wrong, not the tool."""
+    print(f"study_time: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.study_time", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -168,19 +177,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     args = parser.parse_args(argv)
     if not args.sweep.is_dir():
-        raise SystemExit(f"{args.sweep}: no such folder; give the sweep's folder, e.g. multirun/mini")
+        _fail(f"{args.sweep}: no such folder; give the sweep's folder, e.g. multirun/mini")
     if args.parallel < 1:
-        raise SystemExit(f"--parallel {args.parallel}: must be >= 1")
+        _fail(f"--parallel {args.parallel}: must be >= 1")
     if args.json is not None and (problem := _writable(args.json)):
-        raise SystemExit(
-            f"--json {args.json}: {problem}; give a file's path, e.g. docs/results/mini/run_time.json"
-        )
+        _fail(f"--json {args.json}: {problem}; give a file's path, e.g. docs/results/mini/run_time.json")
     try:
         out = measure(args.sweep)
     except StudyTimeError as exc:
-        raise SystemExit(str(exc)) from None
+        _fail(str(exc))
     if out["finished_runs"] == 0:
-        raise SystemExit(f"{args.sweep}: no finished run to measure (a results.json beside a train.log)")
+        listed = f"; not counted: {', '.join(out['not_counted'])}" if out["not_counted"] else ""
+        _fail(f"{args.sweep}: no finished run to measure (a results.json beside a train.log){listed}")
     out["parallel"] = args.parallel
     out["wall_hours"] = out["run_hours"] / args.parallel
     print("| cell | runs | minutes per run |\n|---|---|---|")
@@ -196,7 +204,7 @@ def main(argv: list[str] | None = None) -> None:
         try:
             atomic_write_json(args.json, out)
         except OSError as exc:
-            raise SystemExit(f"--json {args.json}: cannot write it ({exc.strerror})") from None
+            _fail(f"--json {args.json}: cannot write it ({exc.strerror})")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,10 @@ conditions, their per-epoch target-network rule, and a cell trained end to end f
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import re
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -18,6 +21,15 @@ from gendgrl.sweep_stores import store_overrides
 from gendgrl.train import train
 
 ALGOS = ["bc", "bct", "dt", "bcq", "cql", "iql"]
+
+
+def _refused(main, argv, message):
+    """The command exits 2 with one line on stderr that matches `message` (a user error, no traceback)."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2, stop.value.code
+    assert re.search(message, err.getvalue()) and err.getvalue().count("\n") == 1, err.getvalue()
 
 
 def _compose(*overrides: str, hydra: bool = False):
@@ -243,19 +255,18 @@ def test_a_condition_not_yet_run_leaves_only_its_findings_unmeasured(tmp_path):
         {**r, "dataset": "procgen_1m_expert"} for r in report["aggregate"] if r["dataset"] == FEW
     ]
     (tmp_path / "report.json").write_text(json.dumps(report))
-    with pytest.raises(SystemExit, match="no condition of the mini-study that a finding needs"):
-        main([str(tmp_path)])
+    _refused(main, [str(tmp_path)], "no condition of the mini-study that a finding needs")
     # only the few-level condition: no finding can be measured, so none is written
     report["aggregate"] = [r for r in _report()["aggregate"] if r["dataset"] == FEW]
     (tmp_path / "report.json").write_text(json.dumps(report))
-    with pytest.raises(SystemExit, match="no condition of the mini-study that a finding needs"):
-        main([str(tmp_path)])
+    _refused(main, [str(tmp_path)], "no condition of the mini-study that a finding needs")
 
 
 @pytest.mark.parametrize(
     "iqm_ci, message",
-    [([0.1, float("nan")], "no finite IQM and 95% interval"), ([0.6, 0.4], "low end is above its high end"),
-     (None, "no finite IQM"), ([0.4], "no finite IQM")],
+    [([0.1, float("nan")], r"aggregate\[5\].iqm_ci is \[0.1, nan\]: .* two finite numbers"),
+     ([0.6, 0.4], r"aggregate\[5\].iqm_ci is \[0.6, 0.4\]: .* low end above its high end"),
+     (None, r"aggregate\[5\].iqm_ci is None"), ([0.4], r"aggregate\[5\].iqm_ci is \[0.4\]")],
 )  # fmt: skip
 def test_a_report_row_the_rules_cannot_read_is_refused_and_the_old_findings_kept(tmp_path, iqm_ci, message):
     from gendgrl.report.findings import main
@@ -264,12 +275,10 @@ def test_a_report_row_the_rules_cannot_read_is_refused_and_the_old_findings_kept
     report = _report()
     report["aggregate"][5]["iqm_ci"] = iqm_ci
     (tmp_path / "report.json").write_text(json.dumps(report))
-    with pytest.raises(SystemExit, match=message):
-        main([str(tmp_path)])
+    _refused(main, [str(tmp_path)], message)
     for broken in ("{not json", "[1, 2]"):
         (tmp_path / "report.json").write_text(broken)
-        with pytest.raises(SystemExit, match="not JSON|not a gendgrl-report report.json"):
-            main([str(tmp_path)])
+        _refused(main, [str(tmp_path)], "not JSON|not a gendgrl-report report.json")
     assert (tmp_path / "findings.md").read_text() == "the last findings"
 
 
@@ -289,21 +298,16 @@ def test_findings_of_an_unfinished_study_say_what_is_missing(tmp_path):
     report = _report()
     report["aggregate"] = [r for r in report["aggregate"] if r["algo"] != "iql"]
     (tmp_path / "report.json").write_text(json.dumps(report))
-    with pytest.raises(
-        SystemExit, match=r"no test row for iql on procgen_mini_levels200: run the whole study"
-    ):
-        main([str(tmp_path)])
+    _refused(main, [str(tmp_path)], r"no test row for iql on procgen_mini_levels200: run the whole study")
     assert not (tmp_path / "findings.md").exists()
-    with pytest.raises(SystemExit, match=r"report.json does not exist: run `gendgrl-report"):
-        main([str(tmp_path / "nowhere")])
+    _refused(main, [str(tmp_path / "nowhere")], r"report.json does not exist: run `gendgrl-report")
     for broken, message in (
         ({"complete": False}, "incomplete study"),
         ({"aggregate": [{**r, "interval": "iqr"} for r in _report()["aggregate"]]}, "intervals are 'iqr'"),
         ({"aggregate": _report()["aggregate"] * 2}, "two train rows for bc"),
     ):
         (tmp_path / "report.json").write_text(json.dumps({**_report(), **broken}))
-        with pytest.raises(SystemExit, match=message):
-            main([str(tmp_path)])
+        _refused(main, [str(tmp_path)], message)
     # rows of another experiment on the same datasets are not the study's
     other = [{**r, "experiment": "ablation", "iqm_ci": [9.0, 9.5]} for r in _report()["aggregate"]]
     (tmp_path / "report.json").write_text(json.dumps({"aggregate": _report()["aggregate"] + other}))
@@ -347,7 +351,4 @@ def test_the_study_time_sums_each_runs_invocations_and_skips_the_gaps_between_th
     # a TensorBoard file made hours from any start: the log is being read in another time zone
     (done / "tensorboard").mkdir()
     (done / "tensorboard" / f"events.out.tfevents.{int(finished) + 5 * 3600}.host.1.0").write_bytes(b"")
-    with pytest.raises(
-        SystemExit, match=r"disagree by -5.\d h; read the log in the time zone it was written"
-    ):
-        main([str(tmp_path)])
+    _refused(main, [str(tmp_path)], r"disagree by -5.\d h; read the log in the time zone it was written")

@@ -72,8 +72,10 @@ def build_report(
     if interval not in agg.INTERVALS:
         raise ValueError(f"interval {interval!r}: choose one of {', '.join(agg.INTERVALS)}")
     out = Path(out)
-    runs = find_runs(roots)
+    skipped: list[str] = []  # runs whose files cannot be read: listed, never counted
+    runs = find_runs(roots, skipped)
     completeness, used = check_completeness(runs, duplicates or "first")
+    completeness.skipped = skipped
     atomic_write_json(out / "completeness.json", completeness.to_dict())
     if not allow_incomplete:
         require_complete(completeness)
@@ -83,7 +85,12 @@ def build_report(
     per_game = agg.per_game_rows(procgen_runs)
     offline = [r for r in procgen_runs if r.dataset != ONLINE]
     aggregate, dropped = agg.aggregate_rows(offline, reps, seed, interval)
-    dropped = [c.describe() for c in completeness.problems] + dropped  # duplicates: their own section
+    # duplicates: their own section
+    dropped = (
+        [f"skipped (unreadable): {r}" for r in skipped]
+        + [c.describe() for c in completeness.problems]
+        + dropped
+    )
 
     seeds_per_block = Counter()
     for block in {r.block for r in runs}:
@@ -224,6 +231,20 @@ def _markdown(report: dict[str, Any], all_tables: list[tables.Table]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _argument_problem(args: argparse.Namespace, out: Path) -> str | None:
+    """What is wrong with the command's values (one line), before any run is read."""
+    if args.reps < 1:
+        return f"--reps {args.reps}: must be an integer >= 1 (bootstrap replications)"
+    if not 0 <= args.seed < 2**32:
+        return f"--seed {args.seed}: must be an integer in [0, 2**32) (the bootstrap's seed)"
+    if out.exists() and not out.is_dir():
+        return f"--out {out}: is a file; give a folder (it is made if missing)"
+    for parent in out.parents:
+        if parent.exists():
+            return None if parent.is_dir() else f"--out {out}: {parent} is a file; give a folder"
+    return None
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="gendgrl-report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -262,9 +283,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--no-figures", action="store_true", help="tables only")
     args = parser.parse_args(argv)
-    if args.reps < 1:
-        parser.error(f"--reps must be at least 1, got {args.reps}")
     out = Path(args.out or args.roots[0])
+    problem = _argument_problem(args, out)
+    if problem:
+        print(f"gendgrl-report: {problem}", file=sys.stderr)
+        raise SystemExit(2)
     code = 0
     try:
         report = build_report(
@@ -282,8 +305,14 @@ def main(argv: list[str] | None = None) -> None:
     except IncompleteSweepError as e:
         print(f"gendgrl-report: {e}\n(the list is in {out / 'completeness.json'})", file=sys.stderr)
         raise SystemExit(2) from None
-    except (FileNotFoundError, ReportInputError) as e:  # no run folders, a damaged results.json
+    except (FileNotFoundError, ReportInputError) as e:  # no run folders, no readable run
         print(f"gendgrl-report: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    except OSError as e:  # the report cannot be written (a full disk, no permission)
+        print(
+            f"gendgrl-report: --out {out}: cannot write the report ({e.strerror}: {e.filename})",
+            file=sys.stderr,
+        )
         raise SystemExit(2) from None
     except DuplicateRunsError as e:
         report = json.loads((out / "report.json").read_text())

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,9 @@ PAPER = {
 RUN_THE_STUDY = (
     "run the whole study (python train.py -m experiment=mini_all hydra/launcher=local) and report it again"
 )
+
+
+REPORT_AGAIN = "report it again with gendgrl-report"
 
 
 class FindingsError(ValueError):
@@ -62,22 +66,32 @@ def _combine(verdicts: list[str]) -> str:
     return "reproduced" if verdicts and all(v == "reproduced" for v in verdicts) else "inconclusive"
 
 
-def _check_row(row: dict[str, Any]) -> None:
-    """A row the rules can read: its keys, and a finite IQM inside a finite interval."""
+def _number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_row(row: dict[str, Any], where: str = "an aggregate row") -> None:
+    """A row the rules can read: its keys, and a finite IQM inside its own finite interval. `where` names
+    the row in the message (aggregate[3])."""
     missing = [k for k in ("dataset", "algo", "split", "iqm", "iqm_ci") if k not in row]
     if missing:
-        raise FindingsError(f"an aggregate row of the report lacks {', '.join(missing)}: {row!r}")
+        raise FindingsError(f"{where} lacks {', '.join(missing)}: {row!r}")
     interval = row["iqm_ci"]
-    numbers = [row["iqm"], *interval] if isinstance(interval, list) and len(interval) == 2 else []
-    if not numbers or not all(isinstance(x, int | float) and math.isfinite(x) for x in numbers):
+    named = f"{where} ({row['split']} row of {row['algo']} on {row['dataset']})"
+    if not _number(row["iqm"]):
+        raise FindingsError(f"{where}.iqm is {row['iqm']!r}: {named} needs a finite number; {REPORT_AGAIN}")
+    if not (isinstance(interval, list) and len(interval) == 2 and all(_number(x) for x in interval)):
         raise FindingsError(
-            f"the {row['split']} row of {row['algo']} on {row['dataset']} has no finite IQM and 95% interval "
-            f"(iqm {row['iqm']!r}, iqm_ci {interval!r}): report it again with gendgrl-report"
+            f"{where}.iqm_ci is {interval!r}: {named} needs [low, high], two finite numbers; {REPORT_AGAIN}"
         )
     if not interval[0] <= interval[1]:
         raise FindingsError(
-            f"the {row['split']} row of {row['algo']} on {row['dataset']} has an interval whose low end is "
-            f"above its high end ({interval!r}): report it again with gendgrl-report"
+            f"{where}.iqm_ci is {interval!r}: {named} has a low end above its high end; {REPORT_AGAIN}"
+        )
+    if not interval[0] <= row["iqm"] <= interval[1]:
+        raise FindingsError(
+            f"{where}.iqm is {row['iqm']!r}, outside its own interval {interval!r}: {named} is not what "
+            f"gendgrl-report writes; {REPORT_AGAIN}"
         )
 
 
@@ -112,12 +126,12 @@ def findings(report: dict[str, Any]) -> dict[str, Any]:
             "again, it resumes) and report it again"
         )
     rows: dict[tuple[str, str, str], dict[str, Any]] = {}
-    for row in report.get("aggregate", []):
+    for i, row in enumerate(report.get("aggregate", [])):
         if not isinstance(row, dict):
-            raise FindingsError(f"an aggregate row of the report is not an object: {row!r}")
+            raise FindingsError(f"aggregate[{i}] is not an object: {row!r}")
         if row.get("experiment", EXPERIMENT) != EXPERIMENT or row.get("variant"):
             continue
-        _check_row(row)
+        _check_row(row, f"aggregate[{i}]")
         if row.get("interval", "ci95") != "ci95":
             raise FindingsError(
                 f"the report's intervals are {row['interval']!r}; the rules use 95% CIs: report it again "
@@ -214,20 +228,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("folder", help="a gendgrl-report output folder (its report.json)")
     args = parser.parse_args(argv)
     path = Path(args.folder) / "report.json"
+
+    def fail(message: str) -> None:  # one line naming the file, exit 2 (a user error)
+        print(f"findings: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
     if not path.is_file():
-        raise SystemExit(
-            f"{path} does not exist: run `gendgrl-report <sweep folder> --out {args.folder}` first"
-        )
+        fail(f"{path} does not exist: run `gendgrl-report <sweep folder> --out {args.folder}` first")
     try:
         report = json.loads(path.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SystemExit(
-            f"{path} is not JSON ({exc}): run `gendgrl-report <sweep folder> --out {args.folder}`"
-        ) from None
+        fail(f"{path} is not JSON ({exc}): run `gendgrl-report <sweep folder> --out {args.folder}`")
     try:
         result = findings(report)
     except FindingsError as exc:
-        raise SystemExit(str(exc)) from None
+        fail(f"{path}: {exc}")
     atomic_write_json(Path(args.folder) / "findings.json", result)
     atomic_write_bytes(Path(args.folder) / "findings.md", markdown(result).encode())
     print(markdown(result))

@@ -151,13 +151,23 @@ def _yaml(path: Path) -> Any:
 
 def _read_config(folder: Path) -> Any:
     """config_resolved.yaml as plain values (PyYAML's C loader: a sweep has thousands of them), else
-    .hydra/config.yaml (with interpolations) as an OmegaConf config, else {}."""
+    .hydra/config.yaml (with interpolations) as an OmegaConf config, else {}. A file that is not a YAML
+    mapping is a ReportInputError naming it."""
     resolved = folder / "config_resolved.yaml"
-    if resolved.exists():
-        return _yaml(resolved) or {}
-    if (folder / ".hydra" / "config.yaml").exists():
-        return OmegaConf.load(folder / ".hydra" / "config.yaml")
-    return {}
+    hydra_config = folder / ".hydra" / "config.yaml"
+    path = resolved if resolved.exists() else hydra_config if hydra_config.exists() else None
+    if path is None:
+        return {}
+    try:
+        cfg = _yaml(path) if path == resolved else OmegaConf.load(path)
+    except (yaml.YAMLError, UnicodeDecodeError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ReportInputError(f"{path} is not valid YAML ({first}); {_FIX}") from None
+    if cfg is None:
+        return {}
+    if not (isinstance(cfg, dict) or OmegaConf.is_dict(cfg)):
+        raise ReportInputError(f"{path} holds a YAML {type(cfg).__name__}, not a run's config; {_FIX}")
+    return cfg
 
 
 def _select(cfg: Any, key: str, default: Any = None) -> Any:
@@ -241,6 +251,8 @@ def _settings(cfg: Any, overrides: list[str], protocol: str) -> dict[str, str]:
 
 
 RESULTS_SCHEMA_VERSIONS = (1,)  # what gendgrl.train and online/ppo write; files without one are older
+_FIX = "delete it (the run then counts as unfinished) or rerun that run with overwrite=true"
+SPLIT_NUMBERS = ("mean", "normalized_mean")  # what every split of a finished run has (the report reads them)
 
 
 def _finite_number(value: Any) -> bool:
@@ -249,10 +261,12 @@ def _finite_number(value: Any) -> bool:
 
 def _read_results(path: Path) -> dict[str, Any] | None:
     """A run's results.json, or None when there is none. Refuses (ReportInputError, one line naming the
-    file) what cannot be a finished run's: invalid JSON, an unknown schema_version, NaN/inf returns."""
+    file and the key) what cannot be a finished run's: invalid JSON, an unknown schema_version, no
+    `splits`, a split without its mean or normalized_mean, NaN/inf or non-numeric returns, an empty
+    `returns` list, a seed that is not an integer."""
     if not path.exists():
         return None
-    fix = "delete it (the run then counts as unfinished) or rerun that run with overwrite=true"
+    fix = _FIX
     try:
         results = json.loads(path.read_text())
     except (ValueError, UnicodeDecodeError) as exc:  # results are written atomically: edited or damaged
@@ -266,10 +280,17 @@ def _read_results(path: Path) -> dict[str, Any] | None:
             f"{', '.join(map(str, RESULTS_SCHEMA_VERSIONS))} (written by another gendgrl?): report it with "
             f"that version, or {fix}"
         )
-    splits = results.get("splits") or {}
-    if not isinstance(splits, dict) or not all(isinstance(v, dict) for v in splits.values()):
-        raise ReportInputError(f"{path}: 'splits' is not a mapping of split names to results; {fix}")
+    splits = results.get("splits")
+    if not isinstance(splits, dict) or not splits or not all(isinstance(v, dict) for v in splits.values()):
+        what = "has no 'splits'" if splits is None else f"'splits' is {splits!r}, not"
+        raise ReportInputError(
+            f"{path}: {what} a mapping of split names to their results (a finished run has at least one); "
+            f"{fix}"
+        )
     for name, split in splits.items():
+        for key in SPLIT_NUMBERS:
+            if key not in split:
+                raise ReportInputError(f"{path}: splits.{name} has no {key}; {fix}")
         for key in ("mean", "normalized_mean", "std", "returns"):
             value = split.get(key, 0.0)
             if not all(_finite_number(v) for v in (value if isinstance(value, list) else [value])):
@@ -278,6 +299,14 @@ def _read_results(path: Path) -> dict[str, Any] | None:
                     f"{path}: splits.{name}.{key} is {shown}; a finished run's returns are finite numbers "
                     f"(the file was edited or damaged): {fix}"
                 )
+        if split.get("returns") == []:
+            raise ReportInputError(
+                f"{path}: splits.{name}.returns is empty beside a mean of {split['mean']!r}: a mean of no "
+                f"episodes (the file was edited or damaged); {fix}"
+            )
+    seed = results.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ReportInputError(f"{path}: seed is {seed!r}, not an integer; {fix}")
     return results
 
 
@@ -304,7 +333,7 @@ def _read_run(folder: Path) -> Run:
         algo=str(algo),
         dataset=str(dataset),
         game=str((r.get("env") or {}).get("game") or _select(cfg, "env.game", "?")),
-        seed=int(r.get("seed", _select(cfg, "seed", -1))),
+        seed=_seed(r.get("seed", _select(cfg, "seed", -1)), folder),
         experiment=str(_select(cfg, "report.experiment") or dataset),
         curve=curve,
         x=None if x is None else float(x),
@@ -318,8 +347,19 @@ def _read_run(folder: Path) -> Run:
     )
 
 
-def find_runs(roots: list[str | Path]) -> list[Run]:
-    """Every run folder under `roots` (a run folder itself, a multirun folder, or any folder above)."""
+def _seed(value: Any, folder: Path) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ReportInputError(
+            f"{folder / 'config_resolved.yaml'}: seed is {value!r}, not an integer; {_FIX}"
+        )
+    return value
+
+
+def find_runs(roots: list[str | Path], skipped: list[str] | None = None) -> list[Run]:
+    """Every run folder under `roots` (a run folder itself, a multirun folder, or any folder above).
+
+    A run whose files cannot be read (ReportInputError) is left out and its one-line reason appended to
+    `skipped`; without `skipped` the first one is raised. When every run is unreadable, that is raised."""
     folders: set[Path] = set()
     for root in map(Path, roots):
         if not root.exists():
@@ -334,7 +374,22 @@ def find_runs(roots: list[str | Path]) -> list[Run]:
             f"no run folders (results.json, .hydra/) under {', '.join(map(str, roots))}: "
             "point at a run or multirun folder"
         )
-    runs = [_read_run(f) for f in sorted(folders)]
+    runs, reasons = [], []
+    for folder in sorted(folders):
+        try:
+            runs.append(_read_run(folder))
+        except ReportInputError as exc:
+            if skipped is None:
+                raise
+            reasons.append(str(exc))
+    if reasons and not runs:
+        raise ReportInputError(
+            f"no readable run: {len(reasons)} skipped: "
+            + "; ".join(reasons[:3])
+            + (" ..." * (len(reasons) > 3))
+        )
+    if skipped is not None:
+        skipped += reasons
     assign_variants(runs)
     return runs
 
@@ -492,6 +547,7 @@ class Duplicate:
 class Completeness:
     cells: list[Cell]
     duplicate_runs: list[Duplicate] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)  # unreadable runs (find_runs), never counted
     settings_per_block: dict[tuple, int] = field(default_factory=dict)
     games_per_block: dict[tuple, int] = field(default_factory=dict)
     seeds_per_block: dict[tuple, int] = field(default_factory=dict)
@@ -506,7 +562,7 @@ class Completeness:
 
     @property
     def complete(self) -> bool:
-        return not self.problems
+        return not self.problems and not self.skipped
 
     def grid(self) -> list[str]:
         """Per block: settings x games x seeds = expected runs."""
@@ -539,6 +595,7 @@ class Completeness:
                 for c in self.problems
             ],
             "duplicates": self.duplicates,
+            "skipped": self.skipped,
         }
 
 
@@ -595,11 +652,15 @@ def require_complete(completeness: Completeness, limit: int = 30) -> None:
     if completeness.complete:
         return
     problems = completeness.problems
-    lines = [c.describe() for c in problems[:limit]]
-    if len(problems) > limit:
-        lines.append(f"... and {len(problems) - limit} more (all in completeness.json)")
+    lines = [f"skipped (unreadable): {reason}" for reason in completeness.skipped[:limit]]
+    lines += [c.describe() for c in problems[: max(0, limit - len(lines))]]
+    more = len(problems) + len(completeness.skipped) - len(lines)
+    if more > 0:
+        lines.append(f"... and {more} more (all in completeness.json)")
+    skipped = f", {len(completeness.skipped)} unreadable" if completeness.skipped else ""
     raise IncompleteSweepError(
-        f"the sweep is incomplete: {len(problems)} of {len(completeness.cells)} runs missing or unfinished:"
+        f"the sweep is incomplete: {len(problems)} of {len(completeness.cells)} runs missing or unfinished"
+        f"{skipped}:"
         + "\n  "
         + "\n  ".join(lines)
         + "\nExpected: "
