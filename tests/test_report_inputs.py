@@ -161,3 +161,40 @@ def test_study_time_lists_a_run_without_its_start_line_and_never_divides_by_zero
     assert stop.value.code == 2 and err.count("\n") == 1, err
     assert "no finished run to measure" in err and "miner/levels10/bc/seed0 (no line of its train.log" in err
     assert not (tmp_path / "time.json").exists()
+
+
+# ------------------------------------------------------------------------------------------ messages
+
+
+@pytest.mark.parametrize(
+    ("size", "shown"),
+    [
+        (0, "0 B"),
+        (512, "512 B"),
+        (40e6, "40 MB"),
+        (48_213_000, "48.2 MB"),
+        (1.25e9, "1.25 GB"),
+        (3e12, "3 TB"),
+    ],
+)
+def test_a_size_in_a_message_has_the_unit_that_shows_it(size, shown):
+    """The disk pre-check said "needs 0.0 GB more ... only 0.0 GB are free" for a small store."""
+    from gendgrl.utils import format_bytes
+
+    assert format_bytes(size) == shown
+
+
+def test_the_disk_pre_check_names_real_sizes(tmp_path, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    from gendgrl.data import convert
+    from gendgrl.data.store import StoreError
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**9, 10**9 - 30_000, 30_000))
+    writer = convert._StoreWriter.__new__(convert._StoreWriter)
+    writer.folder, writer.capacity, writer.appenders = tmp_path / "store", 1000, {}
+    writer.folder.mkdir()
+    with pytest.raises(StoreError, match=r"the store needs \d[\d.]* MB more in .*, but only 30 kB are free"):
+        writer._open((64, 64, 3), start_row=None)

@@ -86,3 +86,12 @@ def recorded_path(path: str | os.PathLike) -> str:
         return str(p.resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(path)
+
+
+def format_bytes(n: float) -> str:
+    """A size for a message, in the unit that shows it (3 significant digits): ``512 B``, ``48.2 MB``,
+    ``1.25 GB``; a disk with 40 MB free is not "0.0 GB"."""
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if abs(n) >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{int(n)} B"
