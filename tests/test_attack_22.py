@@ -140,7 +140,7 @@ def test_a_full_disk_mid_convert_names_the_folder_and_a_rerun_resumes(raw, tmp_p
     assert message.startswith(
         f"the disk is full (No space left on device) while writing the store {store_dir}"
     )
-    assert "GB are free" in message and "rerun the same command" in message
+    assert "B are free" in message and "rerun the same command" in message
     assert (tmp_path / ".store.converting" / "progress.json").exists()  # kept for the rerun
     monkeypatch.setattr(convert_mod._NpyAppender, "append", real_append)
     store = convert_episodes(raw, store_dir, checkpoint_every=1)  # resumes after episode 2

@@ -37,7 +37,7 @@ from gendgrl.data.store import (
     is_store,
     new_checksum,
 )
-from gendgrl.utils import atomic_write_json
+from gendgrl.utils import atomic_write_json, format_bytes
 
 _CHECKPOINT_BYTES = 256 * 2**20  # progress marker at least every 256 MB of frames
 
@@ -138,8 +138,8 @@ class _StoreWriter:
         free = shutil.disk_usage(self.folder).free
         if rows_left * row_bytes > free:
             raise StoreError(
-                f"the store needs {rows_left * row_bytes / 1e9:.1f} GB more in {self.folder.parent}, but "
-                f"only {free / 1e9:.1f} GB are free; free some space or choose a STORE_DIR on another disk"
+                f"the store needs {format_bytes(rows_left * row_bytes)} more in {self.folder.parent}, but "
+                f"only {format_bytes(free)} are free; free some space or choose a STORE_DIR on another disk"
             )
         self.frame_shape = frame_shape
         specs = {"frames": (np.uint8, frame_shape)} | {name: (d, ()) for name, d in TRANSITION_ARRAYS.items()}
@@ -475,7 +475,7 @@ def _disk_full(temp: Path, store_dir: Path, exc: OSError) -> str:
     free = shutil.disk_usage(temp if temp.is_dir() else store_dir.parent).free
     return (
         f"the disk is full ({exc.strerror}) while writing the store {store_dir}: its build folder {temp} "
-        f"holds {written / 1e9:.2f} GB, {free / 1e9:.2f} GB are free. Free some space and rerun the same "
+        f"holds {format_bytes(written)}, {format_bytes(free)} are free. Free some space and rerun the same "
         "command (it resumes from the last progress marker), or delete that folder and choose a STORE_DIR "
         "on another disk"
     )
