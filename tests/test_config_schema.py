@@ -290,3 +290,9 @@ def test_the_rules_say_their_range(tmp_path):
     assert (
         config_schema.Float("(0, 1]").problem("k", float("nan")) == "k=nan: must be a finite number in (0, 1]"
     )
+
+
+@pytest.mark.parametrize("experiment", sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml")))
+def test_every_experiment_passes_the_table_with_every_swept_value(experiment):
+    """No paper experiment is refused: its composed config and each value its sweep sets are in range."""
+    check_sweep(_sweep_config(f"experiment={experiment}", "paths.output_dir=unused"))

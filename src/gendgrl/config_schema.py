@@ -200,7 +200,7 @@ SCHEMA: dict[str, Rule] = {
     ),
     "env.normalization": Choice("gendgrl.envs.procgen:NORMALIZATION", "return constants", when=PROCGEN),
     "env.max_episode_steps": Int(meaning="steps before an evaluation episode is cut", null="the game's own"),
-    "env.num_actions": Int(meaning="procgen has 15"),
+    "env.num_actions": Int(meaning="procgen has 15", when=PROCGEN),  # WebShop: each page has its own
     "env.test_levels_may_overlap": Bool("true: test levels may also be train/val levels (single-level)"),
     # ----- algorithm (conf/algo/*.yaml, algo_env, algo_dataset)
     "algo.batch_size": Int(meaning="transitions per batch"),
@@ -215,7 +215,7 @@ SCHEMA: dict[str, Rule] = {
     **_models("alpha", Float("[0, inf)", "CQL's weight of E[logsumexp Q - Q(s, a_data)]")),
     **_models("threshold", Float("[0, 1)", "BCQ keeps a' where G(a'|s) / max G > threshold")),
     **_models("weight_decay", Float("[0, inf)", "AdamW's weight decay")),
-    "algo.module.num_actions": Int(meaning="the game's action count"),
+    "algo.module.num_actions": Int(meaning="the game's action count", when=PROCGEN),
     "algo.module.hidden": Int(meaning="units of the hidden layer"),
     "algo.module.residual_block": Choice(RESIDUAL_BLOCKS),
     "algo.module.encoder": Choice(ENCODERS, "impala = the paper's; small = tests"),
