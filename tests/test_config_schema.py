@@ -57,6 +57,15 @@ TRAIN_CASES = [
         ["dataset.selection.num_transitions=0"],
         r"dataset.selection.num_transitions=0: must be an integer >= 1",
     ),
+    (
+        ["dataset.selection.levels=[3,-4]"],
+        r"dataset.selection.levels=\[3, -4\]: must be a list of integers in \[0, 2147483647\]",
+    ),
+    (
+        ["dataset.selection.levels={start:300,stop:260}"],
+        r"dataset.selection.levels: start=300 must be below stop=260",
+    ),
+    (["dataset.selection.how=best"], r"dataset.selection.how='best': must be one of random, top_return"),
     (["final_eval.checkpoint=best2"], r"final_eval.checkpoint='best2': must be one of best, last"),
     (["env.game=notagame"], r"env.game='notagame': must be one of bigfish, .* \(a Procgen game\)"),
     (["overwrite=yes"], r"overwrite='yes': must be true or false"),
@@ -232,19 +241,47 @@ def test_a_swept_bad_value_is_found_without_composing_the_jobs(monkeypatch):
     check_sweep(cfg)
 
 
-def test_a_slurm_dry_run_with_a_bad_value_is_one_line_and_exit_2(tmp_path):
-    """It used to print a plan of "-3 GPUs, -12.0 GPU-hours" and exit 0."""
-    sweep = tmp_path / "sweep"
+@pytest.mark.parametrize(
+    ("launcher", "override", "must_be"),
+    [
+        ("slurm", "hydra.launcher.gpus_per_node=-1", "an integer >= 0 (GPUs per job)"),
+        ("slurm", "hydra.launcher.timeout_min=-5", "a finite number > 0 (a job's time limit in minutes)"),
+        ("slurm", "hydra.launcher.array_parallelism=0", "an integer >= 1"),
+        ("slurm", "algo.module.lr=-1", "a finite number in (0, 1]"),
+        ("slurm", "env.game=notagame", "one of bigfish"),
+        ("local", "hydra.launcher.n_jobs=0", "an integer >= 1"),
+    ],
+)
+def test_a_multirun_with_a_bad_value_is_one_line_and_exit_2_before_any_store(
+    tmp_path, launcher, override, must_be
+):
+    """A SLURM dry run used to print a plan ("-3 GPUs, -12.0 GPU-hours") and exit 0; a local sweep with
+    n_jobs=0 was a traceback after the stores were prepared."""
+    sweep, data = tmp_path / "sweep", tmp_path / "data"
     command = [
-        sys.executable, str(REPO / "train.py"), "-m", "hydra/launcher=slurm", "hydra.launcher.dry_run=true",
-        "hydra.launcher.gpus_per_node=-1", f"hydra.sweep.dir={sweep}", "dataset=synthetic", "seed=0,1",
+        sys.executable, str(REPO / "train.py"), "-m", f"hydra/launcher={launcher}", override,
+        f"hydra.sweep.dir={sweep}", f"paths.data_dir={data}", "dataset=synthetic", "seed=0,1",
+        *(["hydra.launcher.dry_run=true"] if launcher == "slurm" else []),
     ]  # fmt: skip
     done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
     output = done.stdout + done.stderr
     assert done.returncode == 2, output
-    assert "hydra.launcher.gpus_per_node=-1: must be an integer >= 0" in output
+    key, value = override.split("=")
+    shown = value if value.lstrip("-").isdigit() else repr(value)
+    assert f"{key}={shown}: must be {must_be}" in output and output.strip().count("\n") == 0, output
     assert "Traceback" not in output and "GPU-hours" not in output
-    assert not sweep.exists()
+    assert not sweep.exists() and not data.exists()  # no plan, no job folder, no store prepared
+
+
+def test_levels_the_store_does_not_have_are_one_line_before_the_run_folder_is_written(tmp_path):
+    from gendgrl import runs
+
+    with pytest.raises(runs.USER_ERRORS) as refused:
+        train(tiny_config(tmp_path, "dataset.selection.levels=[9999]"))
+    message = str(refused.value)
+    assert "\n" not in message and message.startswith("dataset.selection.levels: no episode on levels [9999]")
+    assert "which has levels 0..19 (20 distinct): select levels it has, or another dataset" in message
+    assert not (tmp_path / "run" / "config_resolved.yaml").exists()
 
 
 def test_a_bad_value_on_the_command_line_exits_2_and_leaves_no_run_folder(tmp_path):

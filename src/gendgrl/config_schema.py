@@ -120,7 +120,9 @@ class Rule:
 
     def _interval(self) -> str:
         def bound(x: float) -> str:
-            return "inf" if math.isinf(x) else f"{x:g}"
+            if math.isinf(x):
+                return "inf"
+            return str(int(x)) if x.is_integer() else f"{x:g}"  # 2147483647, not 2.14748e+09
 
         if math.isinf(self.low) and math.isinf(self.high):
             return ""
@@ -161,8 +163,8 @@ def Bool(meaning: str = "") -> Rule:  # noqa: N802
     return Rule("bool", meaning)
 
 
-def IntList(interval: str = "[1, inf)", meaning: str = "") -> Rule:  # noqa: N802
-    return Rule("int_list", meaning, **_interval(interval))
+def IntList(interval: str = "[1, inf)", meaning: str = "", **more: Any) -> Rule:  # noqa: N802
+    return Rule("int_list", meaning, **_interval(interval), **more)
 
 
 def FloatList(interval: str, meaning: str = "") -> Rule:  # noqa: N802
@@ -254,6 +256,12 @@ SCHEMA: dict[str, Rule] = {
     "dataset.steps_per_epoch": Int(meaning="training steps per epoch", null="one pass over the data"),
     "dataset.selection.num_transitions": Int(meaning="transitions drawn", null="all", float_ok=True),
     "dataset.selection.episodes_per_level": Int(meaning="episodes kept per level", null="all"),
+    # a {start, stop} range instead of a list is checked by check_level_splits
+    "dataset.selection.levels": IntList(f"[0, {MAX_LEVEL}]", "the levels kept", null="all"),
+    "dataset.selection.how": Choice(
+        "gendgrl.data.selection:SELECTION_ORDERS", "random episodes, or the highest returns first"
+    ),
+    "dataset.selection.whole_episodes": Bool("keep the last episode whole (the official DT loader)"),
     "dataset.synthetic.num_episodes": Int(meaning="synthetic episodes"),
     "trainer.max_epochs": Int(
         "[1, inf)", "a run of 0 epochs has no checkpoint to evaluate; -1: until early stopping", also=(-1,)
@@ -367,7 +375,11 @@ def check_level_splits(cfg: DictConfig) -> None:
     """Procgen level splits: each 0 <= start < stop, and test levels disjoint from train and val ones,
     unless the test is the official any-level one (protocol=paper: env.splits.test.any_level=true) or
     `env.test_levels_may_overlap=true` says so (the single-level experiments test on their training level).
-    A collection recipe's levels (`recipe.levels`) get the same order check."""
+    A collection recipe's levels (`recipe.levels`) and a selection's range (`dataset.selection.levels`)
+    get the same order check."""
+    selected = OmegaConf.select(cfg, "dataset.selection.levels")
+    if OmegaConf.is_dict(selected):  # a list is SCHEMA's
+        _split_range("dataset.selection.levels", selected)
     env = cfg.get("env")
     if env is None or env.get("name") != "procgen":
         return

@@ -134,9 +134,10 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from gendgrl.callbacks.finite_loss import NonFiniteLossError
     from gendgrl.data.episodes import EpisodeError
     from gendgrl.data.modules import DatasetNotFoundError
+    from gendgrl.data.selection import SelectionError
     from gendgrl.data.store import StoreError
 
-    return (ConfigError, DatasetNotFoundError, EpisodeError, StoreError, NonFiniteLossError)
+    return (ConfigError, DatasetNotFoundError, EpisodeError, SelectionError, StoreError, NonFiniteLossError)
 
 
 def check_run_config(cfg: DictConfig) -> None:

@@ -12,6 +12,10 @@ import numpy as np
 SELECTION_ORDERS = ("random", "top_return")
 
 
+class SelectionError(ValueError):
+    """A selection the store cannot give (levels it has no episode on): one line for the user, exit 2."""
+
+
 @dataclass(frozen=True)
 class Selection:
     """Episodes chosen from a store and the transitions they contribute (no data is copied)."""
@@ -66,9 +70,11 @@ def select_episodes(
         candidates = candidates[np.isin(table.level, wanted)]
         if len(candidates) == 0:
             shown = wanted[:10].tolist() + (["..."] if len(wanted) > 10 else [])
-            raise ValueError(
-                f"no episodes on levels {shown}; this store has levels {int(table.level.min())}.."
-                f"{int(table.level.max())} ({len(np.unique(table.level))} distinct)"
+            raise SelectionError(
+                f"dataset.selection.levels: no episode on levels {shown} in the store "
+                f"{getattr(store, 'path', '')}, which has levels {int(table.level.min())}.."
+                f"{int(table.level.max())} ({len(np.unique(table.level))} distinct): select levels it has, "
+                "or another dataset"
             )
     if how == "random":
         ranked = np.random.default_rng(seed).permutation(candidates)
