@@ -43,12 +43,32 @@ def _float_seed(r):
     r["seed"] = 1.5
 
 
+def _env_string(r):
+    r["env"] = "procgen"
+
+
+def _algo_number(r):
+    r["algo"] = 3
+
+
+def _test_split_number(r):
+    r["splits"]["test"] = 5
+
+
+def _string_mean(r):
+    r["splits"]["test"]["mean"] = "5"
+
+
 # (how a results.json or config_resolved.yaml is damaged, the line that names it)
 DAMAGE = [
     (_del_splits, r"results.json: has no 'splits' a mapping"),
     (_del_normalized, r"results.json: splits.test has no normalized_mean"),
     (_empty_returns, r"results.json: splits.test.returns is empty beside a mean of 5.0"),
     (_float_seed, r"results.json: seed is 1.5, not an integer"),
+    (_env_string, r"results.json: env is 'procgen', not a mapping"),
+    (_algo_number, r"results.json: algo is 3, not an algorithm's name"),
+    (_test_split_number, r"results.json: 'splits' is .*, not a mapping of split names to their results"),
+    (_string_mean, r"results.json: splits.test.mean is '5'; a finished run's returns are finite numbers"),
 ]
 
 

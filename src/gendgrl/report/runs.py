@@ -263,7 +263,8 @@ def _read_results(path: Path) -> dict[str, Any] | None:
     """A run's results.json, or None when there is none. Refuses (ReportInputError, one line naming the
     file and the key) what cannot be a finished run's: invalid JSON, an unknown schema_version, no
     `splits`, a split without its mean or normalized_mean, NaN/inf or non-numeric returns, an empty
-    `returns` list, a seed that is not an integer."""
+    `returns` list, a seed that is not an integer, an `env` or `dataset` that is not a mapping, an `algo`
+    that is not a name."""
     if not path.exists():
         return None
     fix = _FIX
@@ -307,6 +308,11 @@ def _read_results(path: Path) -> dict[str, Any] | None:
     seed = results.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ReportInputError(f"{path}: seed is {seed!r}, not an integer; {fix}")
+    for key in ("env", "dataset"):  # the report reads env.game and dataset.name from them
+        if results.get(key) is not None and not isinstance(results[key], dict):
+            raise ReportInputError(f"{path}: {key} is {results[key]!r}, not a mapping; {fix}")
+    if results.get("algo") is not None and not isinstance(results["algo"], str):
+        raise ReportInputError(f"{path}: algo is {results['algo']!r}, not an algorithm's name; {fix}")
     return results
 
 
