@@ -333,3 +333,48 @@ def test_the_rules_say_their_range(tmp_path):
 def test_every_experiment_passes_the_table_with_every_swept_value(experiment):
     """No paper experiment is refused: its composed config and each value its sweep sets are in range."""
     check_sweep(_sweep_config(f"experiment={experiment}", "paths.output_dir=unused"))
+
+
+def _leaves(node, prefix=""):
+    for key, value in node.items():
+        if isinstance(value, dict):
+            yield from _leaves(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+# numbers and flags of the training config that are not gendgrl's: Lightning's checkpoint callbacks (set once
+# for resuming), the devices gendgrl.hardware resolves, the validation loop gendgrl's callbacks replace
+NOT_OURS = ("callbacks.model_checkpoint.", "callbacks.last_checkpoint.", "callbacks.early_stopping.strict",
+            "callbacks.early_stopping.check_on", "trainer.devices", "trainer.limit_val_batches")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "overrides", [[f"algo={a}"] for a in ("bc", "bcq", "bct", "cql", "dt", "iql")] + [["env=webshop"]]
+)
+def test_every_number_and_flag_of_the_training_config_has_a_rule(overrides):
+    cfg = _sweep_config("paths.output_dir=unused", *overrides)
+    unruled = [
+        key
+        for key, value in _leaves(OmegaConf.to_container(cfg, resolve=False))
+        if isinstance(value, int | float | bool)
+        and not key.startswith(("hydra.", "env.splits.", "logger.", "report.", "paths."))
+        and key not in SCHEMA
+        and not key.startswith(NOT_OURS)
+    ]
+    assert unruled == [], f"add rules for {unruled} to gendgrl.config_schema.SCHEMA"
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("env.step_limit=0", r"env.step_limit=0: must be an integer >= 1"),
+        ("env.num_products=-3", r"env.num_products=-3: must be an integer >= 1"),
+        ("env.val_goals=0", r"env.val_goals=0: must be an integer >= 1 .*, or null \(all\)"),
+        ("env.reduce_actions=maybe", r"env.reduce_actions='maybe': must be true or false"),
+        ("trainer.accumulate_grad_batches=0", r"trainer.accumulate_grad_batches=0: must be an integer >= 1"),
+    ],
+)
+def test_webshop_and_trainer_values_are_in_the_table(override, message):
+    with pytest.raises(ConfigError, match=message):
+        check_values(_sweep_config("paths.output_dir=unused", "env=webshop", override))

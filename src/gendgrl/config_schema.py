@@ -177,6 +177,7 @@ def _models(name: str, rule: Rule) -> dict[str, Rule]:
 
 
 PROCGEN = ("env.name", "procgen")
+WEBSHOP = ("env.name", "webshop")
 LR = Float("(0, 1]", "the learning rate; the paper's runs use 1e-5 to 5e-4")
 GAMMA = Float("[0, 1]", "the discount factor; the paper's 0.99")
 EPSILON = Float("[0, 1]", "the chance of a random action under epsilon_greedy")
@@ -204,6 +205,16 @@ SCHEMA: dict[str, Rule] = {
     "env.max_episode_steps": Int(meaning="steps before an evaluation episode is cut", null="the game's own"),
     "env.num_actions": Int(meaning="procgen has 15", when=PROCGEN),  # WebShop: each page has its own
     "env.test_levels_may_overlap": Bool("true: test levels may also be train/val levels (single-level)"),
+    "env.num_products": Int(
+        meaning="the catalogue's products", null="all of the real catalogue", when=WEBSHOP
+    ),
+    "env.catalogue_seed": Int("[0, inf)", "seeds the generated catalogue", when=WEBSHOP),
+    "env.price_seed": Int("[0, inf)", "seeds the prices", when=WEBSHOP),
+    "env.human_goals": Bool("the paper's human instructions"),
+    "env.step_limit": Int(meaning="steps before a WebShop episode ends without a purchase", when=WEBSHOP),
+    "env.reduce_actions": Bool("the baselines' cut of long action lists during rollouts"),
+    "env.eval_goals": Int(meaning="final-evaluation goals per split", null="all", when=WEBSHOP),
+    "env.val_goals": Int(meaning="validation goals during training", null="all", when=WEBSHOP),
     # ----- algorithm (conf/algo/*.yaml, algo_env, algo_dataset)
     "algo.batch_size": Int(meaning="transitions per batch"),
     "algo.epochs": Int("[1, inf)", "the epoch budget; -1: until early stopping", also=(-1,)),
@@ -263,6 +274,16 @@ SCHEMA: dict[str, Rule] = {
     ),
     "dataset.selection.whole_episodes": Bool("keep the last episode whole (the official DT loader)"),
     "dataset.synthetic.num_episodes": Int(meaning="synthetic episodes"),
+    "dataset.in_memory": Bool("read the whole store into memory"),
+    "dataset.skip_bad": Bool("convert on first use without the episode files that fail the checks"),
+    "trainer.accumulate_grad_batches": Int(meaning="batches per optimizer step"),
+    "trainer.log_every_n_steps": Int(meaning="steps between logged metrics"),
+    "trainer.num_sanity_val_steps": Int("[0, inf)", "Lightning's sanity validation batches", also=(-1,)),
+    "trainer.deterministic": Rule(
+        "bool", "deterministic algorithms; warn: warn where there are none", also=("warn",)
+    ),
+    "trainer.enable_progress_bar": Bool("Lightning's progress bar"),
+    "callbacks.webshop_evaluation.every_n_epochs": Int(meaning="epochs between WebShop validations"),
     "trainer.max_epochs": Int(
         "[1, inf)", "a run of 0 epochs has no checkpoint to evaluate; -1: until early stopping", also=(-1,)
     ),
