@@ -323,9 +323,12 @@ def test_ctrl_c_mid_epoch_saves_last_ckpt_and_exits_130_with_the_resume_hint(tmp
     ("change", "message"),
     [
         ({"schema_version": 99}, "has schema_version 99; this gendgrl-report reads version 1"),
-        ({"splits": {"test": {"mean": float("nan"), "returns": [1.0]}}}, "splits.test.mean is nan"),
         (
-            {"splits": {"test": {"mean": 1.0, "returns": [float("inf")]}}},
+            {"splits": {"test": {"mean": float("nan"), "normalized_mean": 0.1, "returns": [1.0]}}},
+            "splits.test.mean is nan",
+        ),
+        (
+            {"splits": {"test": {"mean": 1.0, "normalized_mean": 0.1, "returns": [float("inf")]}}},
             "splits.test.returns is a list with",
         ),
     ],
@@ -342,7 +345,9 @@ def test_the_report_refuses_results_it_cannot_trust(tmp_path, change, message, c
         report_main([str(tmp_path / "sweep"), "--no-figures"])
     err = capsys.readouterr().err
     assert stop.value.code == 2 and err.count("\n") == 1, err
-    assert err.startswith(f"gendgrl-report: {run / 'results.json'}") and message in err
+    # the only run is unreadable: skipped and listed, and with no other run the report is refused
+    assert err.startswith(f"gendgrl-report: no readable run: 1 skipped: {run / 'results.json'}")
+    assert message in err
 
 
 def test_verify_refuses_a_changed_array_header(raw, tmp_path):
