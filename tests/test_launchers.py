@@ -294,7 +294,8 @@ def test_packed_runs_in_one_local_job_a_failing_one_leaves_the_other_finished(tm
     done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
     output = done.stdout + done.stderr
     assert done.returncode != 0 and "1 of 2 runs failed" in output, output
-    assert re.search(r"#1 final_eval\.splits=\[nosuch\]: .*final_eval\.splits has 'nosuch'", output, re.IGNORECASE), output
+    failed = r"#1 final_eval\.splits=\[nosuch\]: .*final_eval\.splits has 'nosuch'"
+    assert re.search(failed, output, re.IGNORECASE), output
     (result,) = sweep.rglob("results.json")
     assert result.parent.name == "job0" and json.loads(result.read_text())["epochs_trained"] == 1
     logs = sorted(p.name for p in (sweep / ".submitit").rglob("*_run*_log.out"))
