@@ -140,7 +140,7 @@ def test_a_full_disk_mid_convert_names_the_folder_and_a_rerun_resumes(raw, tmp_p
     assert message.startswith(
         f"the disk is full (No space left on device) while writing the store {store_dir}"
     )
-    assert "GB are free" in message and "rerun the same command" in message
+    assert "B are free" in message and "rerun the same command" in message
     assert (tmp_path / ".store.converting" / "progress.json").exists()  # kept for the rerun
     monkeypatch.setattr(convert_mod._NpyAppender, "append", real_append)
     store = convert_episodes(raw, store_dir, checkpoint_every=1)  # resumes after episode 2
@@ -189,9 +189,9 @@ def test_a_store_without_checksums_says_so(raw, tmp_path, capsys, monkeypatch):
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("algo.module.lr=-1", r"algo.module.lr=-1: the learning rate must be a number in \(0, 1\]"),
-        ("algo.module.lr=1e38", r"algo.module.lr=1e\+38: the learning rate must be"),
-        ("algo.module.lr=nan", r"algo.module.lr=nan: the learning rate must be"),
+        ("algo.module.lr=-1", r"algo.module.lr=-1: must be a finite number in \(0, 1\] \(the learning rate"),
+        ("algo.module.lr=1e38", r"algo.module.lr=1e\+38: must be a finite number in \(0, 1\]"),
+        ("algo.module.lr=nan", r"algo.module.lr=nan: must be a finite number in \(0, 1\]"),
         ("env.max_episode_steps=0", r"env.max_episode_steps=0: must be an integer >= 1 .* or null"),
         ("+algo.learning_rat=0.1", r"algo.learning_rat: not a key of an algorithm's config .* algo.module"),
         ("+algo.module.learning_rat=0.1", r"algo.module.learning_rat: BC has no parameter 'learning_rat'"),
@@ -323,9 +323,12 @@ def test_ctrl_c_mid_epoch_saves_last_ckpt_and_exits_130_with_the_resume_hint(tmp
     ("change", "message"),
     [
         ({"schema_version": 99}, "has schema_version 99; this gendgrl-report reads version 1"),
-        ({"splits": {"test": {"mean": float("nan"), "returns": [1.0]}}}, "splits.test.mean is nan"),
         (
-            {"splits": {"test": {"mean": 1.0, "returns": [float("inf")]}}},
+            {"splits": {"test": {"mean": float("nan"), "normalized_mean": 0.1, "returns": [1.0]}}},
+            "splits.test.mean is nan",
+        ),
+        (
+            {"splits": {"test": {"mean": 1.0, "normalized_mean": 0.1, "returns": [float("inf")]}}},
             "splits.test.returns is a list with",
         ),
     ],
@@ -342,7 +345,9 @@ def test_the_report_refuses_results_it_cannot_trust(tmp_path, change, message, c
         report_main([str(tmp_path / "sweep"), "--no-figures"])
     err = capsys.readouterr().err
     assert stop.value.code == 2 and err.count("\n") == 1, err
-    assert err.startswith(f"gendgrl-report: {run / 'results.json'}") and message in err
+    # the only run is unreadable: skipped and listed, and with no other run the report is refused
+    assert err.startswith(f"gendgrl-report: no readable run: 1 skipped: {run / 'results.json'}")
+    assert message in err
 
 
 def test_verify_refuses_a_changed_array_header(raw, tmp_path):
