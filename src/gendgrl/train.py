@@ -17,7 +17,6 @@ from omegaconf import DictConfig, OmegaConf
 
 import gendgrl
 from gendgrl import config_checks, config_schema, hardware, quiet, runs
-from gendgrl.envs import procgen
 from gendgrl.evaluation import (
     EvaluationPlanError,
     apply_action_selection,
