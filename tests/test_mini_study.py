@@ -238,6 +238,22 @@ def test_findings_follow_the_rules_fixed_before_the_results():
     assert [c["verdict"] for c in f3["comparisons"]] == ["reproduced", "not reproduced"]
 
 
+def test_a_comparison_with_a_one_trajectory_side_is_degenerate_and_never_decides():
+    from gendgrl.report.findings import findings
+
+    # CQL clearly above BC on level 40, but BC's test episodes were one trajectory replayed in a run
+    cells = {"single_cql_test": (0.9, 0.8, 0.95), "single_iql_test": (0.9, 0.8, 0.95)}
+    report = _report(**cells)
+    assert findings(report)["F3"]["verdict"] == "reproduced"
+    for row in report["aggregate"]:
+        if (row["dataset"], row["algo"], row["split"]) == (findings.__globals__["SINGLE"], "bc", "test"):
+            row.update(one_trajectory_runs=1, runs=3)
+    f3 = findings(report)["F3"]
+    assert [c["verdict"] for c in f3["comparisons"]] == ["degenerate", "degenerate"]
+    assert "second: 1 of 3 runs one trajectory" in f3["comparisons"][0]["measured"]
+    assert f3["verdict"] == "inconclusive"
+
+
 def test_a_condition_not_yet_run_leaves_only_its_findings_unmeasured(tmp_path):
     from gendgrl.report.findings import FEW, SINGLE, main
 

@@ -5,7 +5,9 @@ fixed there before any result: two settings' intervals apart decide, overlapping
     python -m gendgrl.report.findings docs/results/mini      # writes findings.md and findings.json there
 
 It reads the report's aggregate rows (min-max normalized IQM with its interval, per dataset, algorithm and
-split, `gap` = train - test) and nothing else.
+split, `gap` = train - test) and nothing else. A comparison one of whose rows counts a run whose episodes of
+the split were all one trajectory (`one_trajectory_runs`) is `degenerate`: a replay is not a sample, so it
+never decides a finding.
 """
 
 from __future__ import annotations
@@ -60,7 +62,8 @@ def _verdict(relation: str, wanted: str) -> str:
 
 
 def _combine(verdicts: list[str]) -> str:
-    """All reproduced: reproduced; any not reproduced: not reproduced; else inconclusive."""
+    """All reproduced: reproduced; any not reproduced: not reproduced; else (overlaps and degenerate
+    comparisons) inconclusive."""
     if "not reproduced" in verdicts:
         return "not reproduced"
     return "reproduced" if verdicts and all(v == "reproduced" for v in verdicts) else "inconclusive"
@@ -109,10 +112,23 @@ def _text(row: dict[str, Any]) -> str:
     return f"{row['iqm']:.3f} [{low:.3f}, {high:.3f}]"
 
 
+def _replayed(row: dict[str, Any]) -> str:
+    """How many of the row's runs replayed one trajectory in every episode (the report's count), as text."""
+    n = row.get("one_trajectory_runs") or 0
+    return f"{n} of {row.get('runs', '?')} runs one trajectory" if n else ""
+
+
 def _compare(label: str, a: dict, b: dict | None, wanted: str) -> dict[str, str]:
-    """One comparison: `a`'s interval against `b`'s (against 0 when `b` is None)."""
+    """One comparison: `a`'s interval against `b`'s (against 0 when `b` is None). A side with a run whose
+    episodes were all one trajectory is a replay, not a sample: the comparison is `degenerate`, and it never
+    decides a finding (it counts as inconclusive)."""
     other = b["iqm_ci"] if b else [0.0, 0.0]
     measured = f"{_text(a)} vs {_text(b)}" if b else _text(a)
+    replayed = [
+        f"{side}: {_replayed(row)}" for side, row in (("first", a), ("second", b)) if row and _replayed(row)
+    ]
+    if replayed:
+        return {"compare": label, "measured": f"{measured} ({'; '.join(replayed)})", "verdict": "degenerate"}
     return {"compare": label, "measured": measured, "verdict": _verdict(order(a["iqm_ci"], other), wanted)}
 
 
