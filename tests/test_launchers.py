@@ -236,6 +236,51 @@ def test_a_dry_run_prints_the_whole_sweeps_plan_and_submits_nothing(tmp_path):
     assert not (tmp_path / "sbatch_was_called").exists() and not (sweep / ".submitit").exists()
 
 
+def _dry_run(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
+    command = [
+        sys.executable,
+        str(REPO / "train.py"),
+        "-m",
+        "hydra/launcher=slurm",
+        "hydra.launcher.dry_run=true",
+    ]
+    command += [f"hydra.sweep.dir={tmp_path / 'sweep'}", *overrides]
+    env = _fake_slurm_commands(tmp_path, 1001)
+    return subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_a_dry_run_of_the_largest_grid_validates_each_swept_value_once_and_estimates_its_gpu_hours(tmp_path):
+    gpu = tmp_path / "gpu.json"  # bench_gpu's result: 10,000 samples/s for every algorithm
+    rates = {a: {"samples_per_s": 10_000.0} for a in ("bc", "bct", "dt", "bcq", "cql", "iql")}
+    gpu.write_text(json.dumps({"device": "NVIDIA H100 80GB HBM3", "machine": {"gpu": {}}, "algos": rates}))
+    done = _dry_run(tmp_path, "experiment=expert_1m", f"hydra.launcher.gpu_benchmark={gpu}")
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output
+    assert "480 runs, 1 per job -> 480 jobs in 1 array (MaxArraySize 1001" in output
+    # 6 algorithms x 16 games x 5 seeds: the 16 games need 16 jobs, which also hold every algorithm and seed
+    assert "dry run: 16 configs composed and validated, every swept value in one of them" in output
+    assert "GPU-hours: at most 1,920.0 (480 jobs x 1 GPU x 4 h time limit" in output
+    # 80 runs per algorithm x 1M transitions x max_epochs (cql 1000, bcq 500, bc 100, iql 100, bct 50, dt 50)
+    # / 10,000 samples/s: cql 2,222 h ... 4,000 h in all
+    assert (
+        "GPU-hours: about 4,000 estimated (cql 2,222, bcq 1,111, bc 222, iql 222, bct 111, dt 111)" in output
+    )
+    assert "on NVIDIA H100 80GB HBM3 (gpu.json)" in output
+
+
+def test_a_dry_run_stops_at_a_bad_swept_value_and_without_a_gpu_measurement_says_so(tmp_path):
+    done = _dry_run(tmp_path, "dataset=synthetic", "env.game=bigfish,notagame", "seed=0,1")
+    output = done.stdout + done.stderr
+    assert done.returncode == 2, output
+    assert "the sweep's job with dataset=synthetic env.game=notagame seed=" in output
+    assert "env.game: unknown" in output
+    ok = _dry_run(
+        tmp_path, "dataset=synthetic", "seed=0,1", f"hydra.launcher.gpu_benchmark={tmp_path}/none.json"
+    )
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert f"GPU-hours estimate: lacks a GPU measurement: {tmp_path}/none.json does not exist" in ok.stdout
+
+
 def test_a_job_that_died_fails_its_own_runs_and_the_others_are_still_awaited():
     class Job:
         def __init__(self, out):

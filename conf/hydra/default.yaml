@@ -1,3 +1,7 @@
+# the sweeper: Hydra's basic one, with a dry run that composes one job per swept value (sweeper/planning.yaml)
+defaults:
+  - override sweeper: planning
+
 # A run folder is named by what the run is (no timestamp), so re-running the same command with
 # ckpt_path=last resumes it: game, dataset, algorithm (or variant), protocol=paper runs as `<algo>-paper`
 # (conf/protocol/), then the command's other overrides (`algo.module.alpha=8`; cut with a hash past 64

@@ -23,8 +23,10 @@ On top of hydra-submitit-launcher:
   process with its own run folder, seed, checkpoint and log; one failing does not stop the others; a signal
   reaches all of them, and the job is requeued once every run has stopped (the finished runs' results
   travel with it, so only the stopped ones run again).
-- **A plan first**: how many runs, jobs, arrays, GPUs and GPU-hours at most, printed before anything is
-  submitted; `dry_run=true` prints it and submits nothing.
+- **A plan first**: how many runs, jobs, arrays, GPUs and GPU-hours at most (the time-limit bound) and
+  estimated (from the runs' sizes and bench_gpu's measured rates: gendgrl.sweep_plan), printed before anything
+  is submitted; `dry_run=true` prints it and submits nothing, after composing and validating one job per
+  distinct swept value (:class:`PlanningSweeper`) rather than every job.
 - Every job is awaited; a job that failed outside Python (killed, out of memory) is reported as its runs'
   failure after all the others have finished.
 """
@@ -162,9 +164,9 @@ def cluster_max_array_size() -> int | None:
     return int(match.group(1)) if match else None
 
 
-def sweep_batches(config: Any, config_loader: Any = None) -> list[int] | None:
-    """The sizes of the basic sweeper's batches for the whole sweep (`hydra.sweeper.max_batch_size`), or None
-    for another sweeper (the launcher then sees one batch at a time)."""
+def sweep_jobs(config: Any, config_loader: Any = None) -> list[list[list[str]]] | None:
+    """The basic sweeper's batches of the whole sweep (`hydra.sweeper.max_batch_size`), each a list of job
+    overrides, or None for another sweeper (the launcher then sees one batch at a time)."""
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from omegaconf import OmegaConf
@@ -175,7 +177,36 @@ def sweep_batches(config: Any, config_loader: Any = None) -> list[int] | None:
     params = sweeper.get("params") or {}
     arguments = [f"{k}={v}" for k, v in params.items()] + list(config.hydra.overrides.task)
     overrides = OverridesParser.create(config_loader=config_loader).parse_overrides(arguments)
-    return [len(b) for b in BasicSweeper.split_arguments(overrides, sweeper.get("max_batch_size"))]
+    return BasicSweeper.split_arguments(overrides, sweeper.get("max_batch_size"))
+
+
+def is_dry_run(config: Any) -> bool:
+    from omegaconf import OmegaConf
+
+    return bool(OmegaConf.select(config, "hydra.launcher.dry_run", default=False))
+
+
+class PlanningSweeper:
+    """Mixed into Hydra's basic sweeper (hydra_plugins/gendgrl_launchers, conf/hydra/default.yaml): a dry
+    run composes and validates one job per distinct swept value (gendgrl.sweep_plan.check_swept_values)
+    instead of every job, so the plan of a 480-run grid prints in seconds. Other runs compose every job, as
+    Hydra's does."""
+
+    def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
+        config = self.config  # type: ignore[attr-defined]
+        if not is_dry_run(config):
+            super().validate_batch_is_legal(batch)  # type: ignore[misc]
+            return
+        from gendgrl import sweep_plan
+        from gendgrl.runs import ConfigError
+
+        loader = self.hydra_context.config_loader  # type: ignore[attr-defined]
+        try:
+            composed = sweep_plan.check_swept_values(config, loader, batch)
+        except ConfigError as err:  # a bad value: one line and exit 2, as train.py's own start-up check
+            log.error("%s", err)
+            raise SystemExit(2) from None
+        log.info("dry run: %d configs composed and validated, every swept value in one of them", composed)
 
 
 @dataclass(frozen=True)
@@ -195,8 +226,11 @@ def _n(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
-def describe_plan(batches: Sequence[int], res: Resources, executor: str = "slurm") -> str:
-    """What a sweep of `batches` (runs per batch) asks the cluster for, in a few lines."""
+def describe_plan(
+    batches: Sequence[int], res: Resources, executor: str = "slurm", estimate: str | None = None
+) -> str:
+    """What a sweep of `batches` (runs per batch) asks the cluster for, in a few lines; `estimate`: the
+    GPU-hours estimate's line (gendgrl.sweep_plan.estimate_gpu_hours), printed beside the time-limit bound."""
     k, gpus = res.runs_per_job, res.gpus_per_job
     jobs_per_batch = [math.ceil(b / k) for b in batches]
     arrays = [plan_arrays(j, res.max_array_size or j, res.parallelism or j) for j in jobs_per_batch if j > 0]
@@ -238,6 +272,8 @@ def describe_plan(batches: Sequence[int], res: Resources, executor: str = "slurm
             f"  GPUs: {gpus} per job, at most {at_once} in use at once; GPU-hours: at most "
             f"{jobs * gpus * hours:,.1f} ({jobs} jobs x {gpus} GPU x {hours:g} h time limit, timeout_min)"
         )
+        if estimate:
+            lines.append(f"  {estimate}")
     else:
         lines.append(f"  GPUs: none (gpus_per_node is 0 or null); job-hours: at most {jobs * hours:,.1f}")
     if res.max_num_timeout:
@@ -461,7 +497,12 @@ class ClusterLauncher:
     _EXECUTOR: str
 
     def __init__(
-        self, runs_per_gpu: int = 1, dry_run: bool = False, max_array_size: int | None = None, **params: Any
+        self,
+        runs_per_gpu: int = 1,
+        dry_run: bool = False,
+        max_array_size: int | None = None,
+        gpu_benchmark: str | None = None,
+        **params: Any,
     ) -> None:
         if not isinstance(runs_per_gpu, int) or runs_per_gpu < 1:
             raise ValueError(f"hydra.launcher.runs_per_gpu={runs_per_gpu!r}: use a whole number >= 1")
@@ -471,6 +512,7 @@ class ClusterLauncher:
                 "(`scontrol show config | grep MaxArraySize`) or null to read it from scontrol"
             )
         self.runs_per_gpu, self.dry_run, self.max_array_size = runs_per_gpu, bool(dry_run), max_array_size
+        self.gpu_benchmark = gpu_benchmark  # bench_gpu's result for the estimate; None: this checkout's
         super().__init__(**params)  # type: ignore[call-arg]
 
     # ----- on the submitting machine ------------------------------------------------------------------
@@ -496,6 +538,15 @@ class ClusterLauncher:
             max_array_size=limit if slurm else None,
             max_array_size_source=source,
         )
+
+    def _estimate(self, config: Any, loader: Any, jobs: list[list[str]]) -> str:
+        """The GPU-hours estimate's line (gendgrl.sweep_plan), for training sweeps."""
+        from gendgrl import sweep_plan
+
+        if config.hydra.job.config_name != "train":
+            return "GPU-hours estimate: only for training sweeps (train.py)"
+        sizes = sweep_plan.run_sizes(config, loader, jobs)
+        return sweep_plan.estimate_gpu_hours(sizes, self.gpu_benchmark)
 
     def _job_overrides(self, overrides: Sequence[str], res: Resources) -> list[str]:
         out = with_resume(overrides, submitit_signal_name())
@@ -525,14 +576,18 @@ class ClusterLauncher:
 
         config = self.config  # type: ignore[attr-defined]
         res = self._resources()
+        loader = self.hydra_context.config_loader  # type: ignore[attr-defined]
         try:
-            batches = sweep_batches(config, self.hydra_context.config_loader)  # type: ignore[attr-defined]
+            jobs = sweep_jobs(config, loader)
         except Exception:  # noqa: BLE001 - the plan of this batch is still right
-            batches = None
+            jobs = None
+        batches = None if jobs is None else [len(b) for b in jobs]
         if not batches or sum(batches) < initial_job_idx + len(job_overrides):
-            batches = [len(job_overrides)]
+            batches, jobs = [len(job_overrides)], [list(map(list, job_overrides))]
         if initial_job_idx == 0 or len(batches) == 1:
-            log.info("%s", describe_plan(batches, res, self._EXECUTOR))
+            every_job = [j for b in jobs for j in b]
+            estimate = self._estimate(config, loader, every_job) if res.gpus_per_job else None
+            log.info("%s", describe_plan(batches, res, self._EXECUTOR, estimate))
         elif not self.dry_run:
             log.info(
                 "the next batch: runs #%d-#%d", initial_job_idx, initial_job_idx + len(job_overrides) - 1

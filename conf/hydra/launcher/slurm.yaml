@@ -21,6 +21,7 @@ array_parallelism: 64     # jobs of the sweep running at the same time, across a
 max_array_size: null      # null: the cluster's MaxArraySize (scontrol show config); or set it here
 runs_per_gpu: 1           # runs packed into one job per GPU (each its own process, folder, checkpoint)
 dry_run: false            # true: print the plan, submit nothing
+gpu_benchmark: null       # bench_gpu result for the GPU-hours estimate; null: benchmarks/results/gpu.json
 signal_delay_s: 120       # the preemption/timeout signal comes this long before the kill: time to checkpoint
 max_num_timeout: 20       # requeues after hitting the time limit (preemptions are not counted)
 setup: null               # shell lines run before the job, e.g. ["source .venv/bin/activate"]

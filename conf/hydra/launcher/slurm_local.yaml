@@ -17,3 +17,4 @@ stderr_to_stdout: false
 max_num_timeout: 3        # requeues after hitting the time limit
 runs_per_gpu: 1           # runs per job (per GPU when gpus_per_node is set)
 dry_run: false
+gpu_benchmark: null       # bench_gpu result for the GPU-hours estimate; null: benchmarks/results/gpu.json
