@@ -3,6 +3,8 @@ a 2048x2048 GEMM on the same thread at the same precision, measured side by side
 
     python -m benchmarks.bench_step_flops [--quick] [--steps N] [--threads N] [algo ...]
 
+writes results/step_flops_<kind>.json, one file per CPU kind (avx2, avx512, avx512_bf16, amx).
+
 Every train step is the project's own (conf/algo's module, through Lightning and the OfflineDataModule of a
 synthetic store, as train.py runs it: uint8 batches, the algorithm's `preprocess`, forward, backward, the
 optimizer step(s); IQL's four manual optimizers). FLOPs are counted by `torch.utils.flop_counter.
@@ -11,6 +13,13 @@ the optimizer count zero FLOPs, so the ratio says how close the step's time gets
 A sample is what the DataModule counts: a transition (BC, BCQ, CQL, IQL) or a window of `context_len`
 frames (BCT, DT). Transition algorithms run at batch 256 (BC's and CQL's paper batch), window algorithms at
 `WINDOW_FRAMES` frames per batch (256 // context_len windows), so every step is about as large.
+
+The allocator: train.py runs CPU training with `hardware.keep_freed_memory()` (glibc keeps freed blocks
+instead of unmapping them, so a step's activations reuse pages rather than faulting in fresh ones); every
+row here runs with it. Because it changes the whole process, the before/after comparison (`allocator`
+in the result: BC with glibc's default malloc against the kept memory) runs in child processes, two rounds
+in alternating order, each child with its own GEMM, and reports both ratios and the speed-up side by side
+(not in --quick, whose batch of 32 is too small for the allocator to matter).
 
 Timing is this process's CPU time (`time.process_time`) at one thread: on a shared machine the wall clock
 includes other jobs' turns, CPU time does not. The GEMM is timed right before and right after each
@@ -25,8 +34,11 @@ import gendgrl  # noqa: F401  (before torch: OpenMP's PASSIVE wait policy, as tr
 
 # isort: split
 import argparse
+import json
 import logging
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -145,11 +157,52 @@ def bf16_units(cpu: dict) -> bool:
     return bool(cpu["avx512_bf16"] or cpu["amx"])
 
 
+def cpu_kind_slug(cpu: dict) -> str:
+    """The CPU kind in a result file's name, one file per kind: amx, avx512_bf16, avx512, avx2 or the arch."""
+    for flag in ("amx", "avx512_bf16", "avx512", "avx2"):
+        if cpu.get(flag):
+            return flag
+    return str(cpu.get("arch", "cpu"))
+
+
+def compare_allocators(algo: str, steps: int, quick: bool, rounds: int = 2) -> dict:
+    """`algo`'s step with glibc's default malloc ("before") and with `keep_freed_memory` ("after"), each in
+    its own child process (the setting is process-wide), `rounds` rounds in alternating order."""
+    runs: dict[str, list[dict]] = {"glibc default": [], "kept (train.py's)": []}
+    flags = {"glibc default": "glibc", "kept (train.py's)": "kept"}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(rounds):
+            for name in list(runs) if r % 2 == 0 else list(runs)[::-1]:
+                out = Path(tmp) / f"{flags[name]}{r}.json"
+                command = [sys.executable, "-m", "benchmarks.bench_step_flops", algo, "--steps", str(steps)]
+                command += ["--allocator", flags[name], "--no-compare", "--out", str(out)]
+                subprocess.run(command + (["--quick"] if quick else []), check=True, capture_output=True)
+                runs[name].append(json.loads(out.read_text())["precisions"]["fp32"][algo])
+    rows = {
+        name: {
+            "cpu_seconds_per_step": statistics.median(r["cpu_seconds_per_step"] for r in rs),
+            "gflops": statistics.median(r["gflops"] for r in rs),
+            "gemm_gflops": statistics.median(r["gemm_gflops"] for r in rs),
+            "ratio_to_gemm": statistics.median(r["ratio_to_gemm"] for r in rs),
+            "rounds": rs,
+        }
+        for name, rs in runs.items()
+    }
+    speedup = [b["cpu_seconds_per_step"] / a["cpu_seconds_per_step"] for b, a in zip(*runs.values())]
+    return {"algo": algo, "precision": "fp32", "variants": rows, "speedup_per_round": speedup}
+
+
 def main(
-    quick: bool = False, steps: int | None = None, threads: int = 1, algos: tuple[str, ...] = ALGOS
+    quick: bool = False,
+    steps: int | None = None,
+    threads: int = 1,
+    algos: tuple[str, ...] = ALGOS,
+    allocator: str = "kept",
+    compare: bool = True,
 ) -> dict:
     warnings.filterwarnings("ignore", message=".*(TF32|does not have many workers|GPU available).*")
     logging.getLogger("lightning.pytorch").setLevel(logging.WARNING)  # "GPU available: False" x 6
+    allocation = hardware.keep_freed_memory() if allocator == "kept" else "glibc's default malloc"
     torch.set_num_threads(threads)
     steps = steps or (1 if quick else 3)
     frames = 32 if quick else TRANSITION_BATCH
@@ -164,6 +217,7 @@ def main(
         "steps_timed_per_algo": steps,
         "gemm": f"{GEMM_N}x{GEMM_N} torch.mm, best of 3, timed before and after each algorithm",
         "bf16": "measured" if "bf16" in precisions else f"not measured: no bf16 units ({cpu['capability']})",
+        "allocator": allocation,
         "precisions": {},
     }
     start = time.perf_counter()
@@ -186,6 +240,8 @@ def main(
                     flush=True,
                 )
             result["precisions"][name] = rows
+    if compare and not quick:  # a smoke run skips the child processes (their start-up dominates)
+        result["allocator_before_after"] = compare_allocators("bc", steps, quick)
     result["seconds"] = time.perf_counter() - start
     print_table(result)
     return result
@@ -204,6 +260,16 @@ def print_table(result: dict) -> None:
                 f"{r['cpu_seconds_per_step']:7.2f} {r['gflops']:8.1f} {r['gemm_gflops']:12.1f} "
                 f"{100 * r['ratio_to_gemm']:5.0f}%"
             )
+    cmp = result.get("allocator_before_after")
+    if cmp:
+        print(f"\n{cmp['algo']} {cmp['precision']} before/after, side by side (child processes in turn):")
+        for name, r in cmp["variants"].items():
+            print(
+                f"  {name:18s} {r['cpu_seconds_per_step']:6.2f} s/step {r['gflops']:6.1f} GFLOP/s, GEMM "
+                f"{r['gemm_gflops']:5.1f}: {100 * r['ratio_to_gemm']:3.0f}% of the GEMM"
+            )
+        rounds = ", ".join(f"{x:.2f}x" for x in cmp["speedup_per_round"])
+        print(f"  speed-up per round: {rounds}")
 
 
 if __name__ == "__main__":
@@ -214,11 +280,19 @@ if __name__ == "__main__":
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--steps", type=int, default=None, help="timed steps per algorithm (default 3)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--allocator", choices=["kept", "glibc"], default="kept", help="kept: train.py's (default)"
+    )
+    parser.add_argument("--no-compare", action="store_true", help="skip BC's allocator before/after")
+    parser.add_argument("--out", type=Path, default=None, help="result file (default: results/)")
     args = parser.parse_args()
     unknown = set(args.algos) - set(ALGOS)
     if unknown:
         parser.error(f"unknown algorithm(s) {sorted(unknown)}; choose from {', '.join(ALGOS)}")
     from gendgrl.utils import atomic_write_json
 
-    out = main(args.quick, args.steps, args.threads, tuple(args.algos) or ALGOS)
-    atomic_write_json(RESULTS / f"step_flops{'_quick' if args.quick else ''}.json", out)
+    algos = tuple(args.algos) or ALGOS
+    out = main(args.quick, args.steps, args.threads, algos, args.allocator, not args.no_compare)
+    kind = cpu_kind_slug(out["machine"]["cpu"])
+    default = RESULTS / f"step_flops_{kind}{'_quick' if args.quick else ''}.json"
+    atomic_write_json(args.out or default, out)
