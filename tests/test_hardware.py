@@ -151,3 +151,48 @@ def test_the_same_config_resolves_to_bf16_on_an_amx_cpu_and_rejects_a_bad_precis
     assert precision.resolved == "32-true"
     with pytest.raises(ConfigError, match="unknown precision 'bf17'"):
         resolve_hardware(tiny_config(tmp_path, "algo.precision=bf17"))
+
+
+_BC_STEPS = """
+import sys, torch
+from gendgrl import hardware
+from gendgrl.algos.bc import BC
+if sys.argv[1] == "kept":
+    print(hardware.keep_freed_memory(), file=sys.stderr)
+torch.set_num_threads(1)
+torch.manual_seed(0)
+module = BC()
+module.setup("fit")
+optimizer = module.configure_optimizers()
+for step in range(3):  # 128 frames: activations above glibc's default mmap threshold, as in training
+    batch = {"observations": torch.randint(0, 256, (128, 64, 64, 3), dtype=torch.uint8),
+             "actions": torch.randint(0, 15, (128,))}
+    loss = module.compute_loss(batch)["loss"]
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    print(repr(loss.item()))
+"""
+
+
+def test_keeping_freed_memory_leaves_the_bc_steps_losses_bit_for_bit_the_same():
+    """train.py's CPU allocator setting (process-wide, so each in its own process) changes where a step's
+    memory comes from, not what it computes."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MALLOC_", "GLIBC_TUNABLES"))}
+
+    def losses(allocator: str) -> tuple[list[str], str]:
+        done = subprocess.run(
+            [sys.executable, "-c", _BC_STEPS, allocator], env=env, capture_output=True, text=True, check=True
+        )
+        return done.stdout.split(), done.stderr
+
+    kept, said = losses("kept")
+    assert kept == losses("glibc")[0] and len(kept) == 3
+    if sys.platform == "linux":
+        assert "glibc malloc keeps freed memory" in said
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="glibc's malloc")
+def test_a_users_own_malloc_tuning_is_left_alone(monkeypatch):
+    monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.mmap_threshold=65536")
+    assert hardware.keep_freed_memory() == "malloc left as it is (tuned through the environment)"

@@ -439,6 +439,34 @@ def apply_threads(choice: ThreadChoice) -> None:
     torch.set_num_threads(choice.resolved)
 
 
+#: glibc's mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4
+#: a user's own glibc malloc tuning (its environment variables) wins over keep_freed_memory
+_MALLOC_ENV = ("MALLOC_MMAP_MAX_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_", "GLIBC_TUNABLES")
+
+
+def keep_freed_memory() -> str:
+    """Let glibc's malloc reuse the memory a CPU train step frees instead of handing it back to the kernel.
+
+    By default glibc serves every block above its mmap threshold (at most 32 MB) with a fresh mmap and unmaps
+    it on free, and trims the heap's top: a batch-256 IMPALA step allocates ~300 MB of activations and
+    gradients (up to 67 MB each), so every step faulted in ~70,000 fresh zeroed pages (most of the time of
+    ReLU, add and max-pool backward's zero fill). With mmap off and trimming at 1 GiB, the pages stay mapped
+    and are reused: the same computation, the same losses, 1.2-1.8x less CPU time per BC step on a 2-core
+    EPYC (benchmarks/bench_step_flops.py). The process keeps its peak heap until it exits. Returns what was
+    done, for the log; nothing on other C libraries or when the user tunes malloc through its environment."""
+    import ctypes
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return "malloc left as it is (not glibc)"
+    if any(name in os.environ for name in _MALLOC_ENV):
+        return "malloc left as it is (tuned through the environment)"
+    libc = ctypes.CDLL(None)
+    if libc.mallopt(_M_MMAP_MAX, 0) != 1 or libc.mallopt(_M_TRIM_THRESHOLD, 1 << 30) != 1:
+        return "malloc left as it is (mallopt refused)"
+    return "glibc malloc keeps freed memory (no mmap per block, trim at 1 GiB): no page faults per step"
+
+
 # ------------------------------------------------------------------------------------------------ reports
 
 

@@ -144,6 +144,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / "config_resolved.yaml", OmegaConf.to_yaml(cfg, resolve=True).encode())
     hardware.apply_threads(threads)
+    if accelerator.resolved == "cpu":  # activations live in host memory: reuse its pages step after step
+        log.info("%s", hardware.keep_freed_memory())
     seed_everything(cfg.seed)
 
     module = instantiate(module_config(cfg), _convert_="all")
