@@ -1,7 +1,10 @@
 """The IMPALA train step on the CPU: today's default against channels-last, torch.compile, oneDNN off and
 another thread count, side by side in one process, with a check that every variant computes the same losses.
 
-    python -m benchmarks.bench_cpu_step [--quick] [--threads N]
+    python -m benchmarks.bench_cpu_step [--quick] [--threads N] [--precision P] [bc cql bct]
+
+writes results/cpu_step_<kind>[_<precision>].json, one file per CPU kind (avx2, avx512, avx512_bf16, amx).
+Every variant runs with train.py's CPU allocator setting (`hardware.keep_freed_memory`).
 
 Workloads: BC and CQL as conf/algo configures them (batch 256 of 64x64x3 uint8 frames from a synthetic store,
 through the algorithm's own `preprocess`; forward + backward + optimizer step, and CQL's target update) and,
@@ -188,11 +191,14 @@ def _variants(default_cl: bool, base_threads: int, quick: bool, algo: str) -> li
     return variants
 
 
-def bench_workload(algo: str, store, rounds: int, steps: int, base_threads: int, quick: bool) -> dict:
+def bench_workload(
+    algo: str, store, rounds: int, steps: int, base_threads: int, quick: bool, precision_setting: str = "auto"
+) -> dict:
     algo_cfg = _module_config(algo)
     default_cl = bool(algo_cfg.module.channels_last)
+    setting = algo_cfg.precision if precision_setting == "auto" else precision_setting
     precision = hardware.resolve_precision(
-        "auto" if algo_cfg.precision == "auto" else algo_cfg.precision,
+        setting,
         accelerator="cpu",
         bf16_validated=bool(algo_cfg.bf16_validated),
     )
@@ -318,18 +324,21 @@ def _print_table(result: dict) -> None:
             )
 
 
-def main(quick: bool = False, threads: int = 1) -> dict:
+def main(quick: bool = False, threads: int = 1, precision: str = "auto", algos: tuple[str, ...] = ()) -> dict:
     warnings.filterwarnings("ignore", message=".*TF32 acceleration on top of oneDNN.*")
     rounds, steps = (1, 2) if quick else (4, 2)
-    algos = ("bc", "cql") if quick else ("bc", "cql", "bct")
+    algos = algos or (("bc", "cql") if quick else ("bc", "cql", "bct"))
+    allocation = hardware.keep_freed_memory()  # as train.py runs CPU training
     torch.set_num_threads(threads)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         store = make_synthetic_store(tmp, num_episodes=40, levels=200, min_len=50, max_len=150)
-        workloads = {a: bench_workload(a, store, rounds, steps, threads, quick) for a in algos}
+        workloads = {a: bench_workload(a, store, rounds, steps, threads, quick, precision) for a in algos}
+    flags = f"{' --quick' if quick else ''} --threads {threads} --precision {precision} {' '.join(algos)}"
     result = {
-        "command": f"python -m benchmarks.bench_cpu_step{' --quick' if quick else ''} --threads {threads}",
+        "command": f"python -m benchmarks.bench_cpu_step{flags}",
         "machine": hardware.machine_description(),
+        "allocator": allocation,
         "threads_compared_at": threads,
         "default_threads_here": hardware.resolve_threads(None).resolved,
         "rounds": rounds,
@@ -359,8 +368,17 @@ if __name__ == "__main__":
     )
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--threads", type=int, default=1, help="thread count of the comparison (default 1)")
+    parser.add_argument(
+        "--precision", choices=["auto", "32-true", "bf16-mixed"], default="auto", help="auto: as train.py"
+    )
+    parser.add_argument("algos", nargs="*", help="default: bc cql bct")
     args = parser.parse_args()
+    unknown = sorted(set(args.algos) - {"bc", "cql", "bct"})
+    if unknown:
+        parser.error(f"unknown workload(s) {unknown}; choose from bc, cql, bct")
     from gendgrl.utils import atomic_write_json
 
-    out = main(quick=args.quick, threads=args.threads)
-    atomic_write_json(RESULTS / f"cpu_step{'_quick' if args.quick else ''}.json", out)
+    out = main(args.quick, args.threads, args.precision, tuple(args.algos))
+    kind = next((f for f in ("amx", "avx512_bf16", "avx512", "avx2") if out["machine"]["cpu"].get(f)), "cpu")
+    name = f"cpu_step_{kind}" + ("" if args.precision == "auto" else f"_{args.precision.split('-')[0]}")
+    atomic_write_json(RESULTS / f"{name}{'_quick' if args.quick else ''}.json", out)
