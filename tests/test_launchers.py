@@ -272,8 +272,9 @@ def test_a_dry_run_stops_at_a_bad_swept_value_and_without_a_gpu_measurement_says
     done = _dry_run(tmp_path, "dataset=synthetic", "env.game=bigfish,notagame", "seed=0,1")
     output = done.stdout + done.stderr
     assert done.returncode == 2, output
-    assert "the sweep's job with dataset=synthetic env.game=notagame seed=" in output
-    assert "env.game: unknown" in output
+    # the value table checks every swept value before any job is composed: one line naming the value
+    assert "env.game='notagame': must be one of bigfish," in output
+    assert "Traceback" not in output
     ok = _dry_run(
         tmp_path, "dataset=synthetic", "seed=0,1", f"hydra.launcher.gpu_benchmark={tmp_path}/none.json"
     )
