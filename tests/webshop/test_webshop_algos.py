@@ -244,3 +244,42 @@ def test_rollouts_tokenize_actions_to_the_test_scripts_length():
     whole = len(module.tokenizer(long_action.lower())["input_ids"])
     assert whole > 300 and seen == [whole]  # not cut at 128
     assert WebShopBC(encoder="tiny").rollout_action_tokens == 128  # training's length by default
+
+
+def test_bc_logs_its_choice_accuracy_per_kind_of_step_each_epoch():
+    import lightning as L
+
+    from gendgrl.data.webshop_episodes import STEP_KINDS, WebShopEpisode, step_kind
+    from gendgrl.data.webshop_module import build_transitions
+
+    kinds = [step_kind(a) for a in ("click[item - blue chair]", "click[next >]", "click[< prev]",
+                                     "click[back to search]", "click[red]", "click[features]",
+                                     "click[buy now]", "click[b0a0sc73vh]", "finish")]  # fmt: skip
+    assert kinds == ["product", "next", "prev", "back", "option", "sub_page", "buy", "product", "other"]
+    episode = WebShopEpisode(["s0", STATES[1], STATES[0]], [[], ACTIONS[1], ACTIONS[0]], [-1, 0, 1],
+                             ["search[x]", ACTIONS[1][0], ACTIONS[0][1]], [0.0, 0.0, 10.0])  # fmt: skip
+    assert [STEP_KINDS[t["kind"]] for t in build_transitions([episode])] == ["product", "option"]
+
+    torch.manual_seed(0)
+    module = WebShopBC(encoder="tiny", lr=3e-3, lr_schedule="constant")
+    b = batch(module.tokenizer)
+    b["kinds"] = torch.tensor([STEP_KINDS.index("option"), STEP_KINDS.index("product")])
+    trainer = L.Trainer(max_epochs=12, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, accelerator="cpu")  # fmt: skip
+    class OneBatch:  # a dataloader of this one batch
+        def __iter__(self):
+            yield b
+
+        def __len__(self):
+            return 1
+
+    trainer.fit(module, train_dataloaders=OneBatch())
+    logged = {k: float(v) for k, v in trainer.callback_metrics.items() if "_" in k.split("/")[-1]}
+    assert logged["train/steps_option"] == 1.0 and logged["train/steps_product"] == 1.0
+    assert logged["train/accuracy_option"] == 1.0 and logged["train/accuracy_product"] == 1.0  # learned
+    assert not any("next" in k for k in logged)  # a kind with no labelled step is not logged
+
+    module.count_kind_choices(b["kinds"], torch.tensor([True, False]))
+    assert module.kind_accuracies() == {"accuracy_option": 1.0, "steps_option": 1.0, "accuracy_product": 0.0,
+                                        "steps_product": 1.0}  # fmt: skip
+    assert module.kind_accuracies() == {}  # counted afresh each epoch

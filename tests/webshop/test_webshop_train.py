@@ -139,8 +139,8 @@ def test_a_bad_encoder_layer_count_is_refused_before_any_work(tmp_path, catalogu
 def test_the_webshop_mini_experiment_composes_its_scaled_settings(tmp_path):
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose(config_name="train", overrides=["experiment=webshop_mini", "algo=cql"])
-    assert cfg.dataset.name == "webshop_mini" and cfg.dataset.generate.episodes == 80
-    assert cfg.dataset.generate.noise == "human"
+    assert cfg.dataset.name == "webshop_mini_reader" and cfg.dataset.generate.episodes == 80
+    assert cfg.dataset.generate.kind == "reader" and cfg.dataset.generate.noise == "human"
     assert cfg.algo.webshop_module.encoder_layers == 2 and cfg.algo.webshop_module.encoder == "minilm"
     assert (cfg.algo.batch_size, cfg.trainer.accumulate_grad_batches, cfg.algo.epochs) == (8, 1, 4)
     assert cfg.algo.webshop_module.alpha == 7.0  # the rest is the paper's table

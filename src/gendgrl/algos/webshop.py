@@ -48,6 +48,7 @@ from gendgrl.algos.base import OfflineAlgorithm, select_actions
 from gendgrl.algos.bcq import BCQ, check_threshold
 from gendgrl.algos.cql import conservative_penalty
 from gendgrl.algos.qlearning import QLearningAlgorithm, gather
+from gendgrl.data.webshop_episodes import STEP_KINDS
 from gendgrl.models.text import MAX_ACTION_TOKENS, TextChoiceScorer, choice_inputs, load_tokenizer
 
 TEXT_TARGET_UPDATES = ("webshop", "hard", "polyak")
@@ -207,8 +208,41 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
     def compute_loss(self, batch):
         log_probs = F.log_softmax(self.acting_scores(batch).float(), dim=1)
         loss = F.nll_loss(log_probs, _labels(batch))
-        accuracy = (log_probs.argmax(1) == _labels(batch)).float().mean()
-        return {"loss": loss, "accuracy": accuracy}
+        correct = log_probs.argmax(1) == _labels(batch)
+        if "kinds" in batch:
+            self.count_kind_choices(batch["kinds"], correct)
+        return {"loss": loss, "accuracy": correct.float().mean()}
+
+    # ----- choice accuracy per kind of step (product, next, option, buy, ...) ---------------------------
+    # The overall accuracy hides a policy that learns the buttons and never a product (issue 31): the
+    # epoch's accuracy on each kind of labelled step is logged as train/accuracy_<kind>, with its count.
+    def count_kind_choices(self, kinds: torch.Tensor, correct: torch.Tensor) -> None:
+        counts = getattr(self, "_kind_counts", None)
+        if counts is None:
+            counts = self._kind_counts = torch.zeros(2, len(STEP_KINDS), dtype=torch.long)
+        kinds = kinds.detach().long().cpu()
+        counts[0].index_add_(0, kinds, correct.detach().long().cpu())
+        counts[1].index_add_(0, kinds, torch.ones_like(kinds))
+
+    def kind_accuracies(self) -> dict[str, float]:
+        """{'accuracy_<kind>': share of that kind's labels the policy ranks first, 'steps_<kind>': count}
+        over the batches counted since the last call (kinds with no step are left out)."""
+        counts = getattr(self, "_kind_counts", None)
+        self._kind_counts = None
+        if counts is None:
+            return {}
+        out = {}
+        for i, kind in enumerate(STEP_KINDS):
+            if counts[1, i] > 0:
+                out[f"accuracy_{kind}"] = float(counts[0, i]) / float(counts[1, i])
+                out[f"steps_{kind}"] = float(counts[1, i])
+        return out
+
+    def on_train_epoch_end(self) -> None:
+        values = self.kind_accuracies()
+        if values:
+            self.log_dict({f"train/{k}": v for k, v in values.items()}, on_step=False, on_epoch=True,
+                          batch_size=1)  # fmt: skip
 
 
 class TextQLearning(TextChoiceMixin, QLearningAlgorithm):

@@ -81,6 +81,25 @@ def as_action(entry: str) -> str:
     return f"click[{entry}]"
 
 
+# The kinds of choice step a label can be, for per-kind statistics and accuracies (BC's training log).
+STEP_KINDS = ("product", "next", "prev", "back", "option", "sub_page", "buy", "other")
+_BUTTON_KINDS = {"next >": "next", "< prev": "prev", "back to search": "back", "buy now": "buy",
+                 "description": "sub_page", "features": "sub_page", "reviews": "sub_page",
+                 "attributes": "sub_page"}  # fmt: skip
+_ASIN = re.compile(r"b0[0-9a-z]{8}")  # WebShop asins: B0 and 8 more
+
+
+def step_kind(action: str) -> str:
+    """What kind of choice `action` is: a product (`click[item - <title>]` or an asin), a page button,
+    an option value (any other click: on item pages the only other clickables), or 'other' (`finish`)."""
+    name, arg = _reads_as(action)
+    if name != "click" or arg is None:
+        return "other"
+    if arg.startswith("item - ") or _ASIN.fullmatch(arg):
+        return "product"
+    return _BUTTON_KINDS.get(arg, "option")
+
+
 def _reads_as(action: str) -> tuple[str, str | None]:
     """What the environment does with `action`: its name and its argument, lower-cased as it reads it."""
     m = _ACTION.match(action)

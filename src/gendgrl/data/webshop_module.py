@@ -27,7 +27,7 @@ from gendgrl.data.webshop import (
     store_goal_list,
     store_splits,
 )
-from gendgrl.data.webshop_episodes import WebShopEpisode, WebShopEpisodeError
+from gendgrl.data.webshop_episodes import STEP_KINDS, WebShopEpisode, WebShopEpisodeError, step_kind
 
 
 def reduce_action_set(actions: list[str], label: int, rng: random.Random) -> tuple[list[str], int]:
@@ -52,7 +52,7 @@ def build_transitions(episodes: list[WebShopEpisode], seed: int = 0) -> list[dic
             transitions.append({
                 "state": e.states[i], "actions": actions, "label": label, "reward": float(e.rewards[i]),
                 "next_state": e.states[nxt], "next_actions": e.available_actions[nxt] or actions,
-                "done": float(i == last),
+                "done": float(i == last), "kind": STEP_KINDS.index(step_kind(actions[label])),
             })  # fmt: skip
     return transitions
 
@@ -91,6 +91,7 @@ class _Batches:
             )
             batch["next_sizes"] = torch.tensor([len(t["next_actions"]) for t in items])
         batch["labels"] = torch.tensor([t["label"] for t in items])
+        batch["kinds"] = torch.tensor([t["kind"] for t in items])  # STEP_KINDS of the labels
         batch["rewards"] = torch.tensor([t["reward"] for t in items], dtype=torch.float32)
         batch["dones"] = torch.tensor([t["done"] for t in items], dtype=torch.float32)
         return batch

@@ -1,14 +1,20 @@
 """WebShop datasets without the human file: recipes (conf/recipe/webshop_*.yaml) that write a JSONL dataset.
 
-    kind: expert   the scripted expert (gendgrl.envs.webshop.expert), noise knobs ("human" = calibrated)
+    kind: reader   the page-reading demonstrator (gendgrl.envs.webshop.reader), the default: it sees what a
+                   policy sees (instruction and page), noise knobs ("human" = calibrated)
+    kind: expert   the omniscient scripted expert (gendgrl.envs.webshop.expert): it knows the target product
+                   and pages on until it shows, so its labels depend on what a policy cannot see; an upper
+                   bound, not training data a page-only policy can learn product choices from
     kind: il       a trained BC policy (a Lightning checkpoint of gendgrl.algos.webshop.WebShopBC) rolled out
                    with softmax sampling, as gen_dgrl made its IL datasets from WebShop's IL checkpoint
 Both play `episodes` episodes on goals of `split` (the training goals), each goal once before any repeats,
 in a seeded order, with the query source of the env config (the IL policy) or the expert's own queries.
 
-    run_recipe({"kind": "expert", "episodes": 400, "noise": "human"}, env_cfg, "data/webshop/expert.jsonl")
+    run_recipe({"kind": "reader", "episodes": 400, "noise": "human"}, env_cfg, "data/webshop/reader.jsonl")
 
-`<out>.recipe.json` beside the file records the recipe, the shop and the dataset's score and success rate.
+`<out>.recipe.json` beside the file records the recipe, the shop, the dataset's score, success rate and
+purchase rate, and `labels`: what a page-only policy can learn from it (`reader.label_statistics`: the share
+of `next >` labels on results pages, a page-only matcher's agreement with the labels).
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ from gendgrl.data.webshop_episodes import write_episodes
 from gendgrl.utils import atomic_write_json
 
 log = logging.getLogger(__name__)
-RECIPE_KINDS = ("expert", "il")
+RECIPE_KINDS = ("reader", "expert", "il")
 
 
 class RecipeError(ValueError):
@@ -39,16 +45,28 @@ def goal_order(split, episodes: int, seed: int) -> list[int]:
     return goals[:episodes]
 
 
-def _noise(spec: Any):
+def _noise(spec: Any, kind: str):
     from gendgrl.envs.webshop.expert import ExpertNoise
+    from gendgrl.envs.webshop.reader import ReaderNoise
 
+    noise_class = ReaderNoise if kind == "reader" else ExpertNoise
     if spec in (None, "none"):
-        return ExpertNoise()
+        return noise_class()
     if spec == "human":
-        return ExpertNoise.human()
+        return noise_class.human()
     if isinstance(spec, dict):
-        return ExpertNoise(**spec)
-    raise RecipeError(f"recipe noise {spec!r}: use 'human', 'none' or a mapping of ExpertNoise fields")
+        fields = set(noise_class.__dataclass_fields__)
+        unknown = sorted(set(spec) - fields)
+        if unknown:
+            raise RecipeError(f"recipe noise has unknown fields {unknown} for kind {kind!r}; "
+                              f"choose among {sorted(fields)}")  # fmt: skip
+        try:
+            return noise_class(**spec)
+        except ValueError as exc:
+            raise RecipeError(f"recipe noise: {exc}") from None
+    raise RecipeError(
+        f"recipe noise {spec!r}: use 'human', 'none' or a mapping of {noise_class.__name__} fields"
+    )
 
 
 def _il_policy(recipe: dict):
@@ -78,6 +96,7 @@ def _il_policy(recipe: dict):
 def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     from gendgrl.envs.webshop.expert import ScriptedExpert, recording_env
     from gendgrl.envs.webshop.factory import make_shop, query_fn, shop_splits
+    from gendgrl.envs.webshop.reader import PageReader, label_statistics
     from gendgrl.envs.webshop.rollout import choice_decider, run_episode, summarize
 
     kind = recipe.get("kind")
@@ -86,15 +105,19 @@ def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     episodes = int(recipe.get("episodes", 0))
     if episodes < 1:
         raise RecipeError(f"recipe episodes must be >= 1 (got {recipe.get('episodes')!r})")
-    shop = make_shop(env_cfg)
     split_name = recipe.get("split", "train")
+    seed = int(recipe.get("seed", 0))
+    if kind in ("reader", "expert"):
+        noise = _noise(recipe.get("noise", "human"), kind)  # refused before the shop is loaded
+    shop = make_shop(env_cfg)
     splits = shop_splits(shop, env_cfg)
     if split_name not in splits:
         raise RecipeError(f"recipe split {split_name!r} is not one of {', '.join(splits)}")
-    seed = int(recipe.get("seed", 0))
     env = recording_env(shop, seed=seed)
-    if kind == "expert":
-        decide = ScriptedExpert(_noise(recipe.get("noise", "human")), seed=seed).decide
+    if kind == "reader":
+        decide = PageReader(noise, seed=seed).decide
+    elif kind == "expert":
+        decide = ScriptedExpert(noise, seed=seed).decide
     else:
         decide = choice_decider(_il_policy(recipe), query_fn(env_cfg, shop))
     results = [
@@ -102,8 +125,11 @@ def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     ]
     write_episodes(out, [r.episode for r in results])
     summary = {k: v for k, v in summarize(results).items() if k not in ("rewards", "goal_indices")}
-    record = {"recipe": dict(recipe), "shop": shop.describe(), "split": str(splits[split_name]), **summary}
+    record = {"recipe": dict(recipe), "shop": shop.describe(), "split": str(splits[split_name]), **summary,
+              "labels": label_statistics([r.episode for r in results])}  # fmt: skip
     atomic_write_json(Path(str(out) + ".recipe.json"), record)
-    log.info("wrote %d %s episodes to %s: score %.1f, success %.1f%%", episodes, kind, out,
-             summary["score"], summary["success_rate"])  # fmt: skip
+    log.info("wrote %d %s episodes to %s: score %.1f, success %.1f%%, `next >` on %s of results pages, "
+             "page-only matcher agrees with %s of their labels", episodes, kind, out, summary["score"],
+             summary["success_rate"], record["labels"]["next_share"],
+             record["labels"]["page_matcher_agreement"])  # fmt: skip
     return record

@@ -6,6 +6,7 @@ IL checkpoint's "score of 59.9" is a mean x10 reward of 5.99) and the success ra
 1). results.json stores both per split (gendgrl.envs.webshop.factory.evaluate_splits): `score` (also `mean`,
 on that 0-100 scale), `success_rate` (%), `normalized_mean` (the mean reward in [0, 1]) and the per-episode
 x10 `returns`. Older files without `score` / `success_rate` get them from `normalized_mean` / `returns`.
+A cell whose runs bought in no episode (`purchase_rate` 0) is marked "(never buys)".
 
 - `webshop_human` (and any WebShop block off a curve): a table and the figure `webshop_human_accuracy`
   (the paper's label; other experiments are named after their block), score and success, train and test;
@@ -86,6 +87,8 @@ def rows(runs: list[Run]) -> list[dict[str, Any]]:
                     "score_std": float(np.std(scores)),
                     "success_mean": float(np.mean(successes)),
                     "success_std": float(np.std(successes)),
+                    # a policy that never buys scores 0 for that reason alone: the table says so
+                    "never_buys": all(v.get("purchase_rate", 100.0) == 0.0 for v in values),
                 }
             )
     return out
@@ -118,7 +121,11 @@ def name_of(experiment: str, group: str, curve: bool) -> str:
 
 
 def _cell(r: dict | None, metric: str) -> str:
-    return "" if r is None else f"{r[f'{metric}_mean']:.1f} ± {r[f'{metric}_std']:.1f}"
+    if r is None:
+        return ""
+    return f"{r[f'{metric}_mean']:.1f} ± {r[f'{metric}_std']:.1f}" + (
+        " (never buys)" if r["never_buys"] else ""
+    )
 
 
 def tables(all_rows: list[dict]) -> list[Table]:
@@ -153,6 +160,10 @@ def tables(all_rows: list[dict]) -> list[Table]:
             "Score = mean reward x 100; success = % of episodes with reward 1; train goals [1500, 2000), "
             "test [0, 500) on the real catalogue (scaled on a generated one)."
         )
+        if any(r["never_buys"] for r in group_rows):
+            caption += (
+                " (never buys): no episode of any seed ended in a purchase (results.json purchase_rate 0)."
+            )
         head = ["Algorithm"] + (["episodes"] if curve else []) + header
         out.append(Table(name_of(experiment, group, curve), title, head, body, bold, caption))
     return out

@@ -151,7 +151,8 @@ def evaluate_splits(policy, env: Mapping[str, Any], names: list[str], seed: int 
     `mean` is the score (mean reward x 100, the paper's WebShop score) and `normalized_mean` the mean reward
     in
     [0, 1], so gendgrl-report aggregates WebShop runs like Procgen ones; `success_rate` is the % of episodes
-    with reward 1. `eval_goals` (env config) keeps the first N goals of each split.
+    with reward 1, `purchase_rate` the % ended by a purchase (`never_buys` when none was: a policy that
+    pages or browses to the step limit). `eval_goals` (env config) keeps the first N goals of each split.
     """
     from gendgrl.envs.webshop.rollout import evaluate
 
@@ -177,7 +178,8 @@ def evaluate_splits(policy, env: Mapping[str, Any], names: list[str], seed: int 
             "normalized_mean": summary["mean_reward"],
             "score": summary["score"],
             "success_rate": summary["success_rate"],
-            "purchase_rate": summary["purchase_rate"],
+            "purchase_rate": summary["purchase_rate"],  # bought %: episodes ended by a purchase
+            "never_buys": summary["purchase_rate"] == 0.0,  # every episode ran to the step limit
             "mean_steps": summary["mean_steps"],
         }
     return results
