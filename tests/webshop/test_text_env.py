@@ -78,7 +78,7 @@ def test_the_original_agent_loop_runs_unchanged(shop):
                 return reward
         return 0
 
-    args = webenv_args()
+    args = webenv_args()[0]
     test_env = WebEnv(args, split="test", server=shop)
     assert list(test_env.goal_idxs) == list(shop.goals.splits()["test"].indices())
     scores = [episode(test_env, idx=i) for i in test_env.goal_idxs]  # the env's x10 scale, as test.py reads

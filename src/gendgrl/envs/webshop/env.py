@@ -39,6 +39,8 @@ def parse_action(action: str) -> tuple[str, str | None]:
 class Shop:
     """Catalogue + sampled prices + goals + search engine + tagger, shared by any number of environments."""
 
+    assigned_instruction_text: str | None = None  # the original server's: shown by every session reset
+
     def __init__(
         self,
         catalogue: Catalogue,
@@ -75,6 +77,22 @@ class Shop:
     @property
     def product_prices(self) -> dict[str, float]:
         return self.goals.product_prices
+
+    # The original SimServer's names for what agents read off `env.server`.
+    @property
+    def all_products(self) -> list[dict]:
+        return self.catalogue.products
+
+    @property
+    def product_item_dict(self) -> dict[str, dict]:
+        """asin -> product."""
+        return self.catalogue.by_asin
+
+    @functools.cached_property
+    def user_sessions(self) -> SessionTable:
+        """session id -> the session dict (goal, done, keywords, page, asin, asins, options, actions, and
+        after the purchase reward and verbose_info) of every WebAgentTextEnv session over this shop."""
+        return SessionTable()
 
     @functools.cached_property
     def item_names(self) -> tuple[dict[str, str], dict[str, str]]:
@@ -115,6 +133,30 @@ class Shop:
         return [by_asin[a] for a in asins if a in by_asin]
 
 
+class SessionTable(dict):
+    """The original server's `user_sessions`: session id -> session dict. An environment's current session
+    is read live from it (`WebShopEnv.session`); a session it has left is kept as it ended."""
+
+    def __getitem__(self, session_id: str) -> dict:
+        value = super().__getitem__(session_id)
+        return value.session if isinstance(value, WebShopEnv) else value
+
+    def get(self, session_id, default=None):
+        return self[session_id] if session_id in self else default
+
+    def values(self):
+        return [self[k] for k in self]
+
+    def items(self):
+        return [(k, self[k]) for k in self]
+
+    def open(self, session_id: str, env: WebShopEnv) -> None:
+        """`env` now plays `session_id`: earlier sessions of `env` are frozen as they ended."""
+        for key in [k for k, v in dict.items(self) if v is env]:
+            dict.__setitem__(self, key, env.session)
+        dict.__setitem__(self, session_id, env)
+
+
 @dataclass
 class _Session:
     goal_index: int
@@ -126,6 +168,9 @@ class _Session:
     options: dict[str, str] = field(default_factory=dict)
     actions: Counter = field(default_factory=Counter)
     results: list[dict] = field(default_factory=list)
+    done: bool = False  # set at the purchase, with its reward and reward details (the original's)
+    reward: float | None = None
+    verbose_info: dict | None = None
 
 
 class WebShopEnv:
@@ -212,6 +257,15 @@ class WebShopEnv:
         self.steps = 0
         self._to_search_page()
         return self.observation, self._info()
+
+    def assign_instruction(self, text: str) -> None:
+        """Show `text` as this episode's instruction (the original server's `assigned_instruction_text`);
+        the reward still scores the goal's attributes, options and price. Only before the first step."""
+        if self._session is None or self.steps:
+            raise RuntimeError("assign_instruction is for a just-reset episode (before its first step)")
+        self._session.goal = {**self._session.goal, "instruction_text": text}
+        self._valid = None
+        self._to_search_page()
 
     def step(self, action: str):
         if self._session is None:
@@ -326,8 +380,11 @@ class WebShopEnv:
         """The session as the original's SimServer keeps it (`user_sessions[session]`, what WebShop's
         agents read): goal, keywords, page, asin, asins (visited), options (selected), actions (counts)."""
         s = self._session
-        return {"goal": s.goal, "keywords": s.keywords, "page": s.page, "asin": s.asin, "asins": s.asins,
-                "options": s.options, "actions": s.actions}  # fmt: skip
+        session = {"goal": s.goal, "done": s.done, "keywords": s.keywords, "page": s.page, "asin": s.asin,
+                   "asins": s.asins, "options": s.options, "actions": s.actions}  # fmt: skip
+        if s.done:
+            session.update(reward=s.reward, verbose_info=s.verbose_info)
+        return session
 
     # -----------------------------------------------------------------------------------------------------
     # Page transitions (SimServer.receive).
@@ -408,6 +465,7 @@ class WebShopEnv:
             product, s.goal, price, s.options, verbose=True, tagger=self.shop.tagger
         )
         s.actions["purchase"] += 1
+        s.done, s.reward, s.verbose_info = True, reward, reward_info
         self._page = pages.done_page(self._sid(), s.asin, s.options, reward)
         return reward, True, {"reward_info": reward_info, "asin": s.asin, "options": dict(s.options),
                               "price": price}  # fmt: skip

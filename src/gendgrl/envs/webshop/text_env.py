@@ -32,6 +32,7 @@ Where it differs from the original, and why:
 from __future__ import annotations
 
 import argparse
+import functools
 import random
 import string
 from collections import defaultdict
@@ -175,7 +176,11 @@ class WebAgentTextEnv(gymnasium.Env):
             goal = self._sample_goal()
         if self.session_prefix is not None:
             self.session = self.session_prefix + self.session
+        self.server.user_sessions.open(self.session, self.shop_env)
         self.shop_env.reset(goal)
+        assigned = getattr(self.server, "assigned_instruction_text", None)
+        if assigned is not None:
+            self.shop_env.assign_instruction(assigned)
         self.last_info = {}
         self.instruction_text = self.get_instruction_text() if instruction_text is None else instruction_text
         observation = self.observation
@@ -186,6 +191,48 @@ class WebAgentTextEnv(gymnasium.Env):
         goals = self.server.goals
         return self.rng.choices(self.goal_ids, weights=[goals[i]["weight"] for i in self.goal_ids])[0]
 
+    @property
+    def text_to_clickable(self) -> dict[str, pages.Clickable]:
+        """The page's clickables by lower-cased text (the original maps them to BeautifulSoup tags; here
+        each says what it is: a button, a product link or an option radio)."""
+        return dict(self.shop_env.page.clickables)
+
+    @functools.cached_property
+    def browser(self) -> SimBrowser:
+        return SimBrowser(self)
+
+    def convert_html_to_text(self, html: str, simple: bool = False) -> str:
+        """The original's observation of an html page: its visible texts joined by ' [SEP] ' (simple), or
+        the text_rich form (buttons, options, product links marked; clicked ones as [clicked button])."""
+        from bs4 import BeautifulSoup
+        from bs4.element import Comment
+
+        hidden = {"style", "script", "head", "title", "meta", "[document]"}
+        texts = [t for t in BeautifulSoup(html, "html.parser").find_all(string=True)
+                 if t.parent.name not in hidden and not isinstance(t, Comment) and t != "\n"]  # fmt: skip
+        if simple:
+            return " [SEP] ".join(t.strip() for t in texts)
+        url, visited = self.state["url"], self.shop_env.session["asins"]
+        observation = ""
+        for t in texts:
+            if t.parent.name == "button":
+                line = f"[button] {t} [button_]"
+            elif t.parent.name == "label" and f'"{t}"' in url:  # a selected option: its value in the url
+                line = f"  [clicked button] {t} [clicked button_]"
+                observation = f"You have clicked {t}.\n" + observation
+            elif t.parent.name == "label":
+                line = f"  [button] {t} [button_]"
+            elif t.parent.get("class") == ["product-link"]:
+                line = (
+                    f"\n[clicked button] {t} [clicked button_]"
+                    if t in visited
+                    else f"\n[button] {t} [button_]"
+                )
+            else:
+                line = str(t)
+            observation += line + "\n"
+        return observation
+
     def render(self, mode: str = "human"):
         pass
 
@@ -193,8 +240,61 @@ class WebAgentTextEnv(gymnasium.Env):
         pass
 
 
-def webenv_args(**overrides: Any) -> argparse.Namespace:
-    """The environment options of WebShop's train_rl.parse_args() (what test.py builds WebEnv with), except
+class SimBrowser:
+    """The original's simulated browser over an environment: `current_url`, `page_source` (html),
+    `session_id`; `get` starts a session, `click` and `search` act on the page and return
+    {'reward', 'done'} (bypassing the environment's history of observations, as the original's do)."""
+
+    def __init__(self, env: WebAgentTextEnv):
+        self.env = env
+        self.server = env.server
+
+    @property
+    def current_url(self) -> str:
+        return self.env.shop_env.page.url
+
+    @property
+    def page_source(self) -> str:
+        return pages.to_html(self.env.shop_env.page)
+
+    @property
+    def session_id(self) -> str | None:
+        return self.env.session
+
+    def get(self, url: str, session_id: str | None = None, session_int: int | None = None) -> None:
+        """A new session: `session_int` names its goal; else `session_id` (or the url's last part)."""
+        self.env.reset(
+            session_int if session_int is not None else (session_id or url.rstrip("/").split("/")[-1])
+        )
+
+    def click(self, clickable_name: str, text_to_clickable: dict | None = None) -> dict:
+        return self._act(f"click[{clickable_name}]")
+
+    def search(self, keywords: str | list[str]) -> dict:
+        return self._act(f"search[{keywords if isinstance(keywords, str) else ' '.join(keywords)}]")
+
+    def _act(self, action: str) -> dict:
+        if self.env.shop_env.page_kind == "done":
+            return {"reward": 0.0, "done": False}
+        _, reward, done, _, self.env.last_info = self.env.shop_env.step(action)
+        return {"reward": float(reward), "done": bool(done)}
+
+
+def SimServer(base_url: str = pages.BASE_URL, file_path: str | Path | None = None, filter_goals=None,
+              limit_goals: int = -1, num_products: int | None = None, human_goals: bool = False,
+              show_attrs: bool = False, **kwargs: Any) -> Shop:  # fmt: skip
+    """The original's SimServer(base_url, file_path, filter_goals, limit_goals, num_products, human_goals,
+    show_attrs) as a `Shop` to share between environments (`WebAgentTextEnv(server=...)`). The goal filters
+    and the Attributes sub-page are the environment's options here, so they are refused on the server."""
+    if filter_goals is not None or limit_goals != -1 or show_attrs:
+        raise ValueError("SimServer: pass filter_goals, limit_goals and show_attrs to WebAgentTextEnv(...), "
+                         "which applies them here; the server holds the shop only")  # fmt: skip
+    return _make_shop(file_path, {"num_products": num_products, "human_goals": human_goals, **kwargs})
+
+
+def webenv_args(**overrides: Any) -> tuple[argparse.Namespace, list[str]]:
+    """(options, unknown arguments), the tuple of the original's `parse_known_args()`: the environment
+    options of WebShop's train_rl.parse_args() (what test.py builds WebEnv with, `webenv_args()[0]`), except
     extra_search_path: '' (goal_query_predict.json is not shipped; its fallback is the query list)."""
     values = dict(state_format="text_rich", num=None, human_goals=1, get_image=1, num_prev_obs=0,
                   num_prev_actions=0, step_limit=100, click_item_name=1, extra_search_path="", ban_buy=0,
@@ -202,7 +302,7 @@ def webenv_args(**overrides: Any) -> argparse.Namespace:
     unknown = set(overrides) - set(values)
     if unknown:
         raise TypeError(f"webenv_args got unknown options {sorted(unknown)}; it has {sorted(values)}")
-    return argparse.Namespace(**{**values, **overrides})
+    return argparse.Namespace(**{**values, **overrides}), []
 
 
 class WebEnv:
@@ -213,7 +313,9 @@ class WebEnv:
     def __init__(
         self, args: argparse.Namespace, split: str, server: Shop | None = None, id: str | None = None
     ):
-        opt = vars(webenv_args()) | vars(args)
+        if isinstance(args, tuple):  # webenv_args() itself, as parse_known_args() returns it
+            args = args[0]
+        opt = vars(webenv_args()[0]) | vars(args)
         extra = None
         if opt["extra_search_path"]:
             import json
