@@ -1,7 +1,8 @@
 # @package _global_
-# The WebShop study at CPU scale: BC, BCQ and CQL on 80 scripted-expert episodes at the human data's noise
+# The WebShop study at CPU scale: BC, BCQ and CQL on 80 page-reading demonstrations with human-like noise
 # (conf/dataset/webshop_mini.yaml), on the default generated shop, 3 seeds; score and success rate on test
-# goals and train_eval goals. Results: docs/results/webshop_mini/.
+# goals and train_eval goals. docs/results/webshop_mini/ was made on the scripted expert's 80 episodes
+# (add dataset=webshop_mini_expert to reproduce it).
 #   python train.py -m experiment=webshop_mini hydra/launcher=local
 #   gendgrl-report multirun/train/<date>     # results: docs/results/webshop_mini/ (BC below random, BCQ and CQL 0)
 # Scaled from the paper's WebShop setup (every other value is the paper's table: lr 5e-5, AdamW, linear decay,

@@ -144,6 +144,12 @@ def test_the_webshop_mini_experiment_composes_its_scaled_settings(tmp_path):
     assert cfg.algo.webshop_module.encoder_layers == 2 and cfg.algo.webshop_module.encoder == "minilm"
     assert (cfg.algo.batch_size, cfg.trainer.accumulate_grad_batches, cfg.algo.epochs) == (8, 1, 4)
     assert cfg.algo.webshop_module.alpha == 7.0  # the rest is the paper's table
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        old = compose(
+            config_name="train", overrides=["experiment=webshop_mini", "dataset=webshop_mini_expert"]
+        )
+    # the committed docs/results/webshop_mini/ data: the expert's, under its old name (its cached file)
+    assert old.dataset.name == "webshop_mini" and old.dataset.generate.kind == "expert"
 
 
 def test_more_encoder_layers_than_the_encoder_has_is_refused_before_any_work(tmp_path, catalogue_1k):

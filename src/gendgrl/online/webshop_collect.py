@@ -93,6 +93,10 @@ def _il_policy(recipe: dict):
     return policy
 
 
+def _percent(share: float | None) -> str:
+    return "n/a (no results page)" if share is None else f"{100 * share:.1f}%"
+
+
 def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     from gendgrl.envs.webshop.expert import ScriptedExpert, recording_env
     from gendgrl.envs.webshop.factory import make_shop, query_fn, shop_splits
@@ -128,8 +132,9 @@ def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     record = {"recipe": dict(recipe), "shop": shop.describe(), "split": str(splits[split_name]), **summary,
               "labels": label_statistics([r.episode for r in results])}  # fmt: skip
     atomic_write_json(Path(str(out) + ".recipe.json"), record)
-    log.info("wrote %d %s episodes to %s: score %.1f, success %.1f%%, `next >` on %s of results pages, "
-             "page-only matcher agrees with %s of their labels", episodes, kind, out, summary["score"],
-             summary["success_rate"], record["labels"]["next_share"],
-             record["labels"]["page_matcher_agreement"])  # fmt: skip
+    labels = record["labels"]
+    log.info("wrote %d %s episodes to %s: score %.1f, success %.1f%%; on results pages `next >` is the label "
+             "of %s, a page-only matcher's product of %s", episodes, kind, out, summary["score"],
+             summary["success_rate"], _percent(labels["next_share"]),
+             _percent(labels["page_matcher_agreement"]))  # fmt: skip
     return record
