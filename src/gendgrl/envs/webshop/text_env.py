@@ -13,9 +13,15 @@ web_agent_site/envs/web_agent_text_env.py, and `WebEnv` those of the baselines' 
     env.unwrapped.get_available_actions()    # {"has_search_bar": bool, "clickables": [...]}
     env.unwrapped.get_instruction_text()
 
-    env = WebEnv(webenv_args(), split="test")    # train_rl.parse_args()'s values
+    env = WebEnv(webenv_args()[0], split="test")  # train_rl.parse_args()'s values
     obs, info = env.reset(0)
     obs, reward, done, info = env.step(info["valid"][-1])        # reward x10; info["valid"]: next actions
+
+What an agent reads besides: `env.server` (the `Shop`) has the SimServer's `user_sessions`,
+`product_item_dict`, `all_products`, `product_prices`, `goals` and `assigned_instruction_text`;
+`env.browser` (`SimBrowser`) its `current_url`, `page_source`, `session_id`, `get`, `click`, `search`;
+`env.text_to_clickable` and `env.convert_html_to_text(html, simple)` are the env's. `SimServer(...)` returns
+a `Shop` to share.
 
 Where it differs from the original, and why:
 * `file_path` is the folder of WebShop's three files (or items_shuffle.json in it); None = the generated
@@ -204,8 +210,14 @@ class WebAgentTextEnv(gymnasium.Env):
     def convert_html_to_text(self, html: str, simple: bool = False) -> str:
         """The original's observation of an html page: its visible texts joined by ' [SEP] ' (simple), or
         the text_rich form (buttons, options, product links marked; clicked ones as [clicked button])."""
-        from bs4 import BeautifulSoup
-        from bs4.element import Comment
+        try:
+            from bs4 import BeautifulSoup
+            from bs4.element import Comment
+        except ImportError:  # a dev dependency: the observation itself never needs it
+            raise ImportError(
+                "convert_html_to_text parses html with BeautifulSoup, as the original does: pip install "
+                "beautifulsoup4==4.15.0 (env.observation gives the same text without it)"
+            ) from None
 
         hidden = {"style", "script", "head", "title", "meta", "[document]"}
         texts = [t for t in BeautifulSoup(html, "html.parser").find_all(string=True)
