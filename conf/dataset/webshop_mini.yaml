@@ -9,3 +9,4 @@ name: webshop_mini_reader
 generate:
   name: webshop_mini_reader
   episodes: 80
+  validation_episodes: 20

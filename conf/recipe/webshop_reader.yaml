@@ -7,4 +7,5 @@ kind: reader
 episodes: 400
 noise: human     # human | none | {bad_query, misread, wrong_option, skip_option, browse, random_click, threshold, max_pages}
 split: train
+validation_episodes: 40  # then on validation goals: held out from training, BC's val/accuracy_<kind>
 seed: 0

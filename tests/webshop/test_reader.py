@@ -128,6 +128,9 @@ def test_the_reader_recipe_records_its_score_and_label_statistics(catalogue_dir,
     out = tmp_path / "reader.jsonl"
     with pytest.raises(RecipeError, match=r"unknown fields \['distractor'\] for kind 'reader'"):
         run_recipe({"kind": "reader", "episodes": 2, "noise": {"distractor": 0.1}}, env_cfg, out)
+    with pytest.raises(RecipeError, match=r"validation_episodes=3 must be >= 0, and 0 when .* 'validation'"):
+        run_recipe({"kind": "reader", "episodes": 2, "split": "validation", "validation_episodes": 3},
+                   env_cfg, out)  # fmt: skip
     assert not out.exists()
     record = run_recipe({"kind": "reader", "episodes": 8, "noise": "human"}, env_cfg, out)
     written = json.loads((tmp_path / "reader.jsonl.recipe.json").read_text())

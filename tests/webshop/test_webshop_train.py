@@ -1,6 +1,7 @@
 """WebShop learning end to end through train.py: BC, BCQ, CQL on a tiny text model; BC beats random clicks."""
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -157,3 +158,34 @@ def test_more_encoder_layers_than_the_encoder_has_is_refused_before_any_work(tmp
     with pytest.raises(ConfigError, match=r"encoder_layers=2: encoder 'tiny' has 1 layer; choose 1 to 1"):
         train(cfg)
     assert not (tmp_path / "bc").exists() and not (tmp_path / "data").exists()
+
+
+def test_bc_logs_choice_accuracy_per_step_kind_on_training_and_held_out_demonstrations(
+    tmp_path, catalogue_1k
+):
+    import lightning as L
+    from hydra.utils import instantiate
+
+    from gendgrl.algos.webshop import WebShopBC
+
+    cfg = webshop_config(tmp_path, catalogue_1k, "dataset=webshop_reader", "dataset.generate.episodes=6",
+                         "dataset.generate.validation_episodes=3", "algo.batch_size=4")  # fmt: skip
+    data = instantiate(cfg.dataset, _convert_="all")
+    data.setup()
+    splits = data.splits()
+    record = json.loads(Path(str(data.raw_file) + ".recipe.json").read_text())
+    assert record["validation"]["episodes"] == 3 and record["episodes"] == 6 and "labels" in record
+    held = [g for g in data.store.goal_indices if g in splits["validation"]]
+    assert len(held) == 3 and len(data.keep) == 6  # the held-out episodes are never trained on
+    assert data.validation_transitions and len(data.transitions) > len(data.validation_transitions) > 0
+
+    module = WebShopBC(encoder="tiny", lr=1e-3)
+    trainer = L.Trainer(max_epochs=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, accelerator="cpu")  # fmt: skip
+    trainer.fit(module, datamodule=data)
+    logged = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    for prefix in ("train", "val"):
+        assert 0.0 <= logged[f"{prefix}/accuracy_product"] <= 1.0 and logged[f"{prefix}/steps_product"] >= 3
+        assert logged[f"{prefix}/steps_buy"] >= 3
+    assert logged["val/steps_product"] + logged["val/steps_buy"] <= len(data.validation_transitions)
+    assert 0.0 <= logged["val/accuracy"] <= 1.0

@@ -215,7 +215,8 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
 
     # ----- choice accuracy per kind of step (product, next, option, buy, ...) ---------------------------
     # The overall accuracy hides a policy that learns the buttons and never a product (issue 31): the
-    # epoch's accuracy on each kind of labelled step is logged as train/accuracy_<kind>, with its count.
+    # epoch's accuracy on each kind of labelled step is logged as train/accuracy_<kind>, with its count
+    # (train/steps_<kind>), and on the held-out demonstrations of validation goals as val/accuracy_<kind>.
     def count_kind_choices(self, kinds: torch.Tensor, correct: torch.Tensor) -> None:
         counts = getattr(self, "_kind_counts", None)
         if counts is None:
@@ -239,10 +240,29 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
         return out
 
     def on_train_epoch_end(self) -> None:
-        values = self.kind_accuracies()
+        values = {f"train/{k}": v for k, v in self.kind_accuracies().items()}
+        values.update({f"val/{k}": v for k, v in self.held_out_accuracies().items()})
         if values:
-            self.log_dict({f"train/{k}": v for k, v in values.items()}, on_step=False, on_epoch=True,
-                          batch_size=1)  # fmt: skip
+            self.log_dict(values, on_step=False, on_epoch=True, batch_size=1)
+
+    @torch.no_grad()
+    def held_out_accuracies(self) -> dict[str, float]:
+        """The same accuracies on the data module's held-out demonstrations (episodes on validation goals,
+        never trained on), in eval mode; {} when it has none."""
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if not getattr(datamodule, "validation_transitions", None):
+            return {}
+        was_training = self.training
+        self.eval()
+        for batch in datamodule.validation_batches():
+            batch = {k: v.to(self.device) for k, v in batch.items()}
+            correct = self.acting_scores(batch).float().argmax(1) == _labels(batch)
+            self.count_kind_choices(batch["kinds"], correct)
+        self.train(was_training)
+        values = self.kind_accuracies()
+        steps = {k[len("steps_") :]: v for k, v in values.items() if k.startswith("steps_")}
+        right = sum(values[f"accuracy_{kind}"] * n for kind, n in steps.items())
+        return {**values, "accuracy": right / sum(steps.values())} if steps else values
 
 
 class TextQLearning(TextChoiceMixin, QLearningAlgorithm):

@@ -139,6 +139,7 @@ class WebShopDataModule(L.LightningDataModule):
         self.store: WebShopStore | None = None
         self.keep: list[int] = []
         self.transitions: list[dict] = []
+        self.validation_transitions: list[dict] = []
 
     def check_available(self) -> None:
         from gendgrl.data.modules import DatasetNotFoundError
@@ -251,7 +252,7 @@ class WebShopDataModule(L.LightningDataModule):
         store = WebShopStore(self.store_dir)
         self.check_goal_list(store.meta)
         self.store = store
-        split = None
+        split, splits = None, None
         if self.train_split is not None:
             splits = self.splits()
             if self.train_split not in splits:
@@ -272,6 +273,22 @@ class WebShopDataModule(L.LightningDataModule):
                 f"dataset {self.name!r} has no choice steps (action_idxs >= 0) to train on"
             )
         self.transitions = self._tokenize(transitions)
+        self.validation_transitions = self._held_out(splits)
+
+    def _held_out(self, splits: dict | None) -> list[dict]:
+        """The transitions of the store's episodes on validation goals (never trained on when `train_split`
+        is set): BC reports its choice accuracy on them (`val/accuracy_<kind>`). None without a split."""
+        if splits is None or "validation" not in splits or self.train_split == "validation":
+            return []
+        held = [e for e, g in zip(self.store.episodes, self.store.goal_indices) if g in splits["validation"]]
+        transitions = build_transitions(held, self.seed)
+        return self._tokenize(transitions) if transitions else []
+
+    def validation_batches(self) -> Iterator[dict]:
+        """The held-out validation transitions in batches, in a fixed order (empty when there are none)."""
+        batches = _Batches(self.validation_transitions, self.batch_size, self.seed, self.next_action_set)
+        for start in range(0, len(self.validation_transitions), self.batch_size):
+            yield batches.collate(self.validation_transitions[start : start + self.batch_size])
 
     def _tokenize(self, transitions: list[dict]) -> list[dict]:
         from gendgrl.models.text import MAX_ACTION_TOKENS, MAX_STATE_TOKENS, load_tokenizer, tokenize

@@ -7,8 +7,10 @@
                    bound, not training data a page-only policy can learn product choices from
     kind: il       a trained BC policy (a Lightning checkpoint of gendgrl.algos.webshop.WebShopBC) rolled out
                    with softmax sampling, as gen_dgrl made its IL datasets from WebShop's IL checkpoint
-Both play `episodes` episodes on goals of `split` (the training goals), each goal once before any repeats,
-in a seeded order, with the query source of the env config (the IL policy) or the expert's own queries.
+Each plays `episodes` episodes on goals of `split` (the training goals), each goal once before any repeats,
+in a seeded order, with the query source of the env config (the IL policy) or its own queries; then
+`validation_episodes` (default 0) on validation goals, written after them: held out from training
+(`dataset.train_split`), BC's choice accuracy on them is its `val/accuracy_<kind>`.
 
     run_recipe({"kind": "reader", "episodes": 400, "noise": "human"}, env_cfg, "data/webshop/reader.jsonl")
 
@@ -110,6 +112,12 @@ def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     if episodes < 1:
         raise RecipeError(f"recipe episodes must be >= 1 (got {recipe.get('episodes')!r})")
     split_name = recipe.get("split", "train")
+    validation = int(recipe.get("validation_episodes", 0) or 0)
+    if validation < 0 or (validation and split_name == "validation"):
+        raise RecipeError(
+            f"recipe validation_episodes={validation} must be >= 0, and 0 when the recipe's split is "
+            "'validation' (they are held out from it)"
+        )
     seed = int(recipe.get("seed", 0))
     if kind in ("reader", "expert"):
         noise = _noise(recipe.get("noise", "human"), kind)  # refused before the shop is loaded
@@ -117,6 +125,11 @@ def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     splits = shop_splits(shop, env_cfg)
     if split_name not in splits:
         raise RecipeError(f"recipe split {split_name!r} is not one of {', '.join(splits)}")
+    if validation and len(splits["validation"]) == 0:
+        raise RecipeError(
+            f"recipe validation_episodes={validation}, but this catalogue has no validation goals "
+            f"({len(shop.goals)} goals); set validation_episodes: 0"
+        )
     env = recording_env(shop, seed=seed)
     if kind == "reader":
         decide = PageReader(noise, seed=seed).decide
@@ -127,10 +140,16 @@ def run_recipe(recipe: dict, env_cfg: dict, out: str | Path) -> dict:
     results = [
         run_episode(env, g, decide, record=True) for g in goal_order(splits[split_name], episodes, seed)
     ]
-    write_episodes(out, [r.episode for r in results])
+    held_out = [  # on validation goals: never trained on, BC's held-out choice accuracy (val/accuracy_*)
+        run_episode(env, g, decide, record=True) for g in goal_order(splits["validation"], validation, seed)
+    ] if validation else []  # fmt: skip
+    write_episodes(out, [r.episode for r in results + held_out])
     summary = {k: v for k, v in summarize(results).items() if k not in ("rewards", "goal_indices")}
     record = {"recipe": dict(recipe), "shop": shop.describe(), "split": str(splits[split_name]), **summary,
               "labels": label_statistics([r.episode for r in results])}  # fmt: skip
+    if held_out:
+        record["validation"] = {"split": str(splits["validation"]), "episodes": len(held_out),
+                                "score": summarize(held_out)["score"]}  # fmt: skip
     atomic_write_json(Path(str(out) + ".recipe.json"), record)
     labels = record["labels"]
     log.info("wrote %d %s episodes to %s: score %.1f, success %.1f%%; on results pages `next >` is the label "
