@@ -53,6 +53,7 @@ from gendgrl.config_schema import (
     TEXT_ACTION_SELECTION,
     TEXT_TARGET_UPDATES,
 )
+from gendgrl.data.webshop_episodes import STEP_KINDS
 from gendgrl.models.text import MAX_ACTION_TOKENS, TextChoiceScorer, choice_inputs, load_tokenizer
 
 
@@ -208,8 +209,61 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
     def compute_loss(self, batch):
         log_probs = F.log_softmax(self.acting_scores(batch).float(), dim=1)
         loss = F.nll_loss(log_probs, _labels(batch))
-        accuracy = (log_probs.argmax(1) == _labels(batch)).float().mean()
-        return {"loss": loss, "accuracy": accuracy}
+        correct = log_probs.argmax(1) == _labels(batch)
+        if "kinds" in batch:
+            self.count_kind_choices(batch["kinds"], correct)
+        return {"loss": loss, "accuracy": correct.float().mean()}
+
+    # ----- choice accuracy per kind of step (product, next, option, buy, ...) ---------------------------
+    # The overall accuracy hides a policy that learns the buttons and never a product (issue 31): the
+    # epoch's accuracy on each kind of labelled step is logged as train/accuracy_<kind>, with its count
+    # (train/steps_<kind>), and on the held-out demonstrations of validation goals as val/accuracy_<kind>.
+    def count_kind_choices(self, kinds: torch.Tensor, correct: torch.Tensor) -> None:
+        counts = getattr(self, "_kind_counts", None)
+        if counts is None:
+            counts = self._kind_counts = torch.zeros(2, len(STEP_KINDS), dtype=torch.long)
+        kinds = kinds.detach().long().cpu()
+        counts[0].index_add_(0, kinds, correct.detach().long().cpu())
+        counts[1].index_add_(0, kinds, torch.ones_like(kinds))
+
+    def kind_accuracies(self) -> dict[str, float]:
+        """{'accuracy_<kind>': share of that kind's labels the policy ranks first, 'steps_<kind>': count}
+        over the batches counted since the last call (kinds with no step are left out)."""
+        counts = getattr(self, "_kind_counts", None)
+        self._kind_counts = None
+        if counts is None:
+            return {}
+        out = {}
+        for i, kind in enumerate(STEP_KINDS):
+            if counts[1, i] > 0:
+                out[f"accuracy_{kind}"] = float(counts[0, i]) / float(counts[1, i])
+                out[f"steps_{kind}"] = float(counts[1, i])
+        return out
+
+    def on_train_epoch_end(self) -> None:
+        values = {f"train/{k}": v for k, v in self.kind_accuracies().items()}
+        values.update({f"val/{k}": v for k, v in self.held_out_accuracies().items()})
+        if values:
+            self.log_dict(values, on_step=False, on_epoch=True, batch_size=1)
+
+    @torch.no_grad()
+    def held_out_accuracies(self) -> dict[str, float]:
+        """The same accuracies on the data module's held-out demonstrations (episodes on validation goals,
+        never trained on), in eval mode; {} when it has none."""
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if not getattr(datamodule, "validation_transitions", None):
+            return {}
+        was_training = self.training
+        self.eval()
+        for batch in datamodule.validation_batches():
+            batch = {k: v.to(self.device) for k, v in batch.items()}
+            correct = self.acting_scores(batch).float().argmax(1) == _labels(batch)
+            self.count_kind_choices(batch["kinds"], correct)
+        self.train(was_training)
+        values = self.kind_accuracies()
+        steps = {k[len("steps_") :]: v for k, v in values.items() if k.startswith("steps_")}
+        right = sum(values[f"accuracy_{kind}"] * n for kind, n in steps.items())
+        return {**values, "accuracy": right / sum(steps.values())} if steps else values
 
 
 class TextQLearning(TextChoiceMixin, QLearningAlgorithm):
