@@ -266,6 +266,7 @@ def test_bc_logs_its_choice_accuracy_per_kind_of_step_each_epoch():
     b["kinds"] = torch.tensor([STEP_KINDS.index("option"), STEP_KINDS.index("product")])
     trainer = L.Trainer(max_epochs=12, logger=False, enable_checkpointing=False, enable_progress_bar=False,
                         enable_model_summary=False, accelerator="cpu")  # fmt: skip
+
     class OneBatch:  # a dataloader of this one batch
         def __iter__(self):
             yield b
