@@ -21,13 +21,12 @@ it succeeds on every goal whose product the search can reach. The knobs make it 
 
 from __future__ import annotations
 
-import random
 from dataclasses import asdict, dataclass
 
+from gendgrl.envs.webshop.demonstrator import Demonstrator
 from gendgrl.envs.webshop.env import WebShopEnv
 from gendgrl.envs.webshop.queries import rule_query
 from gendgrl.envs.webshop.reward import token_set_ratio
-from gendgrl.envs.webshop.rollout import EpisodeResult, run_episode
 
 
 @dataclass(frozen=True)
@@ -54,34 +53,15 @@ class ExpertNoise:
                    random_click=0.05)  # fmt: skip
 
 
-class ScriptedExpert:
+class ScriptedExpert(Demonstrator):
     """`decide(env) -> action`, a Decider for `rollout.run_episode`; one instance per episode stream."""
 
     def __init__(self, noise: ExpertNoise | None = None, seed: int = 0):
-        self.noise = noise or ExpertNoise()
-        self.rng = random.Random(seed)
-        self._plan: dict = {}
+        super().__init__(noise or ExpertNoise(), seed)
 
-    # ----- one decision ---------------------------------------------------------------------------------
-    def decide(self, env: WebShopEnv) -> str:
-        if env.steps == 0:
-            self._plan = {"goal": env.goal_index, "searches": 0, "pages": 0, "chosen": None, "browsed": False,
-                          "options_done": False, "back": [], "bad_query": False}  # fmt: skip
-        kind = env.page_kind
-        valid = env.valid_actions()
-        if kind != "search" and self.rng.random() < self.noise.random_click:
-            wander = [a for a in valid if a != "click[buy now]" and not a.startswith("click[item - ")]
-            if wander:
-                return self.rng.choice(wander)
-        if kind == "search":
-            return self._search(env)
-        if kind == "results":
-            return self._results(env, valid)
-        if kind == "item":
-            return self._item(env, valid)
-        if kind == "sub":
-            return "click[< prev]"
-        return valid[0]
+    def new_plan(self, env: WebShopEnv) -> dict:
+        return {"goal": env.goal_index, "searches": 0, "pages": 0, "chosen": None, "browsed": False,
+                "options_done": False, "back": [], "bad_query": False}  # fmt: skip
 
     def _search(self, env: WebShopEnv) -> str:
         goal, plan = env.goal, self._plan
@@ -157,10 +137,6 @@ class ScriptedExpert:
                 best = self.rng.choice(others) if others else best
             clicks.append(f"click[{best}]")
         return clicks
-
-    # ----- episodes -------------------------------------------------------------------------------------
-    def run(self, env: WebShopEnv, goal_index: int, record: bool = True) -> EpisodeResult:
-        return run_episode(env, goal_index, self.decide, record=record)
 
 
 def recording_env(shop, split=None, seed: int = 0) -> WebShopEnv:

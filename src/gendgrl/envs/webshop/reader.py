@@ -25,13 +25,13 @@ values the instruction names, and buys. Its noise knobs make it human-like:
 
 from __future__ import annotations
 
-import random
 import re
 from dataclasses import asdict, dataclass
 
 from rapidfuzz import fuzz
 from rapidfuzz.utils import default_process
 
+from gendgrl.envs.webshop.demonstrator import Demonstrator
 from gendgrl.envs.webshop.env import PRODUCT_WINDOW, WebShopEnv
 from gendgrl.envs.webshop.queries import rule_query
 
@@ -111,32 +111,14 @@ def option_choice(values: list[str], instruction: str) -> str | None:
     return max(named, key=len, default=None)
 
 
-class PageReader:
+class PageReader(Demonstrator):
     """`decide(env) -> action`, a Decider for `rollout.run_episode`; reads only the instruction and page."""
 
     def __init__(self, noise: ReaderNoise | None = None, seed: int = 0):
-        self.noise = noise or ReaderNoise()
-        self.rng = random.Random(seed)
-        self._plan: dict = {}
+        super().__init__(noise or ReaderNoise(), seed)
 
-    def decide(self, env: WebShopEnv) -> str:
-        if env.steps == 0:
-            self._plan = {"pages": 0, "options": None, "browsed": False}
-        kind = env.page_kind
-        valid = env.valid_actions()
-        if kind != "search" and self.rng.random() < self.noise.random_click:
-            wander = [a for a in valid if a != "click[buy now]" and not a.startswith("click[item - ")]
-            if wander:
-                return self.rng.choice(wander)
-        if kind == "search":
-            return self._search(env)
-        if kind == "results":
-            return self._results(env, valid)
-        if kind == "item":
-            return self._item(env, valid)
-        if kind == "sub":
-            return "click[< prev]"
-        return valid[0]
+    def new_plan(self, env: WebShopEnv) -> dict:
+        return {"pages": 0, "options": None, "browsed": False}
 
     def _search(self, env: WebShopEnv) -> str:
         self._plan["pages"] = 0
