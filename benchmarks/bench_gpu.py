@@ -27,6 +27,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
+from benchmarks.timing_trainer import timing_trainer
 from gendgrl import hardware
 from gendgrl.data.modules import OfflineDataModule
 from gendgrl.data.synthetic import make_synthetic_store
@@ -112,19 +113,7 @@ def bench_algo(
     if hasattr(module, "configure_from_data"):
         module.configure_from_data(datamodule)
     timer = _StepTimer(warmup, steps)
-    trainer = L.Trainer(
-        accelerator=accelerator,
-        devices=1,
-        precision=precision.resolved,
-        max_epochs=-1,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        num_sanity_val_steps=0,
-        limit_val_batches=0,
-        callbacks=[timer],
-    )
+    trainer = timing_trainer(timer, precision.resolved, accelerator)
     trainer.fit(module, datamodule=datamodule)
     module.to(device)  # Lightning's teardown moved it to the CPU; evaluation runs on the device
     step_seconds = (timer.end - timer.start) / timer.timed

@@ -30,6 +30,7 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from benchmarks.bench_train import _labelled_store, _labeller
+from benchmarks.timing_trainer import timing_trainer
 from gendgrl import hardware
 from gendgrl.data.modules import OfflineDataModule
 from gendgrl.envs import procgen
@@ -77,18 +78,7 @@ def _fit(module, store_dir: Path, algo: str, precision: str, steps: int) -> list
     if hasattr(module, "configure_from_data"):
         module.configure_from_data(datamodule)
     losses = _Losses(steps)
-    trainer = L.Trainer(
-        accelerator="cpu",
-        precision=precision,
-        max_epochs=-1,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        num_sanity_val_steps=0,
-        limit_val_batches=0,
-        callbacks=[losses],
-    )
+    trainer = timing_trainer(losses, precision)
     L.seed_everything(0, verbose=False)  # the same dropout masks in both precisions
     trainer.fit(module, datamodule=datamodule)
     return losses.losses

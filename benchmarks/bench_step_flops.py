@@ -50,6 +50,7 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from torch.utils.flop_counter import FlopCounterMode
 
+from benchmarks.timing_trainer import timing_trainer
 from gendgrl import hardware
 from gendgrl.data.modules import OfflineDataModule
 from gendgrl.data.synthetic import make_synthetic_store
@@ -125,19 +126,7 @@ def bench_step(algo: str, store_dir: Path, precision: str, steps: int, frames: i
     if hasattr(module, "configure_from_data"):  # BCT, DT: the LR schedule and return scale
         module.configure_from_data(datamodule)
     meter = _StepMeter(steps)
-    trainer = L.Trainer(
-        accelerator="cpu",
-        devices=1,
-        precision=precision,
-        max_epochs=-1,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        num_sanity_val_steps=0,
-        limit_val_batches=0,
-        callbacks=[meter],
-    )
+    trainer = timing_trainer(meter, precision)
     trainer.fit(module, datamodule=datamodule)
     cpu_s, wall_s = statistics.median(meter.cpu), statistics.median(meter.wall)
     samples = meter.batch_samples
