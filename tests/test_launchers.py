@@ -212,21 +212,15 @@ def test_max_array_size_is_read_from_scontrol(tmp_path, monkeypatch):
 
 def test_a_dry_run_prints_the_whole_sweeps_plan_and_submits_nothing(tmp_path):
     sweep = tmp_path / "sweep"
-    command = [
-        sys.executable,
-        str(REPO / "train.py"),
-        "-m",
-        "hydra/launcher=slurm",
-        "hydra.launcher.dry_run=true",
+    done = _dry_run(
+        tmp_path,
         "hydra.launcher.runs_per_gpu=3",
         "hydra.sweeper.max_batch_size=7",
-        f"hydra.sweep.dir={sweep}",
         "~hydra.callbacks.prepare_stores",  # a dry run needs no data
         "dataset=synthetic",
         "seed=range(0,10)",
-    ]
-    env = _fake_slurm_commands(tmp_path, 2)
-    done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+        max_array_size=2,
+    )
     output = done.stdout + done.stderr
     assert done.returncode == 0, output
     # batches of 7 and 3 runs -> 3 + 1 jobs of 3 runs; arrays of at most 2 jobs: 2 + 1
@@ -236,7 +230,7 @@ def test_a_dry_run_prints_the_whole_sweeps_plan_and_submits_nothing(tmp_path):
     assert not (tmp_path / "sbatch_was_called").exists() and not (sweep / ".submitit").exists()
 
 
-def _dry_run(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
+def _dry_run(tmp_path: Path, *overrides: str, max_array_size: int = 1001) -> subprocess.CompletedProcess:
     command = [
         sys.executable,
         str(REPO / "train.py"),
@@ -245,7 +239,7 @@ def _dry_run(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
         "hydra.launcher.dry_run=true",
     ]
     command += [f"hydra.sweep.dir={tmp_path / 'sweep'}", *overrides]
-    env = _fake_slurm_commands(tmp_path, 1001)
+    env = _fake_slurm_commands(tmp_path, max_array_size)
     return subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
 
 
