@@ -17,6 +17,19 @@ every run and game it leaves out of an aggregate. Duplicates (finished runs that
 folder) are listed with the one used: the report is written, and exits 3 unless --duplicates says which to
 use. PPO runs (gendgrl-ppo, also DIRs) are drawn as the online reference. WebShop runs get score and
 success-rate tables and the paper's WebShop figures (gendgrl.report.webshop).
+
+The package, in layers: a module imports only modules of the layers below its own, every import at the top
+of the module (LAYERS; tests/test_report_layers.py checks both):
+1. run loading: `runs` (run folders -> runs, their settings and labels, the paper's algorithm order, the
+   sweep's completeness);
+2. aggregation: `aggregate` (per-game rows; IQM and mean with their intervals), `paper` (the paper's numbers
+   beside ours), `select` (the paper's hyperparameter rule);
+3. tables: `tables` (Markdown, CSV, LaTeX);
+4. figures: `plots`;
+5. WebShop: `webshop` (its runs' rows, tables and figures);
+6. the report: `__init__` (build_report, gendgrl-report);
+7. commands: `__main__`, and the readers of what the report and the runs wrote: `findings`,
+   `quickstart_runs`, `curves`.
 """
 
 from __future__ import annotations
@@ -44,6 +57,17 @@ from gendgrl.report.select import select
 from gendgrl.utils import atomic_write_bytes, atomic_write_json
 
 __all__ = ["DuplicateRunsError", "IncompleteSweepError", "build_report", "main"]
+# the package's modules, lowest layer first (the docstring's list)
+LAYERS = (
+    ("runs",),
+    ("aggregate", "paper", "select"),
+    ("tables",),
+    ("plots",),
+    ("webshop",),
+    ("__init__",),
+    ("__main__", "findings", "quickstart_runs", "curves"),
+)
+_HELP = __doc__[: __doc__.index("\n\nThe package, in layers")]  # --help: the command, not the layers
 DUPLICATE_RULES = ("first", "newest")
 
 
@@ -247,7 +271,7 @@ def _argument_problem(args: argparse.Namespace, out: Path) -> str | None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        prog="gendgrl-report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="gendgrl-report", description=_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
         "roots", nargs="+", metavar="DIR", help="run or multirun folders (results.json below)"

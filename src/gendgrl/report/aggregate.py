@@ -41,6 +41,7 @@ def interval_estimates(matrix: np.ndarray, reps: int, seed: int, interval: str =
     """IQM and mean of a (runs x games) score matrix with intervals: 95% stratified-bootstrap CIs via rliable
     (`ci95`; each matrix is bootstrapped from the same seed, so its intervals do not depend on what else is
     in the report), or the 25th and 75th percentiles of the per-seed (per-row) IQMs and means (`iqr`)."""
+    # rliable (through arch, scipy and pandas) takes seconds to import: only a report that aggregates pays it
     from rliable import library as rly
     from rliable import metrics
 

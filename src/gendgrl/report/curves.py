@@ -170,6 +170,8 @@ def baselines(runs: list[dict[str, Any]], out: Path, episodes: int) -> dict[str,
         cached = json.loads(path.read_text())
         if cached.get("key") == key:
             return cached
+    # the baselines' evaluation needs torch and procgen's stack (seconds to import): a figure rebuilt from
+    # committed runs reads the cached baselines.json and goes without them
     from gendgrl.envs import procgen
     from gendgrl.online.ppo import load_policy
 
@@ -185,6 +187,7 @@ def baselines(runs: list[dict[str, Any]], out: Path, episodes: int) -> dict[str,
 
 
 def plot(path: Path, algos: dict[str, Any], lines: dict[str, float | None], title: str) -> None:
+    # pyplot only when a figure is drawn; the Agg backend is chosen before it first loads
     import matplotlib
 
     matplotlib.use("Agg")

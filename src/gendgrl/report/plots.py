@@ -23,10 +23,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.colors import to_hex, to_rgb
 from matplotlib.ticker import MaxNLocator
 
-from gendgrl.report.runs import Run, format_x
-from gendgrl.report.tables import ALGO_ORDER, block_name
+from gendgrl.report.aggregate import interval_estimates, interval_text
+from gendgrl.report.runs import ALGO_ORDER, Run, format_x
+from gendgrl.report.tables import block_name
 from gendgrl.utils import atomic_write_bytes
 
 # The paper's figure labels for its experiments (figure kind -> name).
@@ -102,6 +104,8 @@ SPLIT_NAMES = {"train": "Train", "val": "Validation", "test": "Test"}
 
 
 def _plt():
+    # pyplot (its backends, fonts) is imported only when a figure is drawn: `--no-figures` and `--help` go
+    # without it; the Agg backend is chosen before pyplot first loads
     import matplotlib
 
     matplotlib.use("Agg")
@@ -137,8 +141,6 @@ def _order(rows: list[dict]) -> list[tuple[str, str]]:
 def _setting_colors(rows: list[dict]) -> dict[str, str]:
     """A color per setting label: the family's color (bc blue, cql cyan, ...); several settings of one
     family (variants) get shades of it, light to dark."""
-    from matplotlib.colors import to_hex, to_rgb
-
     families: dict[str, list[str]] = defaultdict(list)
     for label, _ in _order(rows):
         family = next(r.get("family") or r["algo"] for r in rows if r["setting"] == label)
@@ -185,8 +187,6 @@ def figure_name(experiment: str, dataset: str, kind: str, blocks_per_experiment:
 
 
 def _interval_of(rows: list[dict]) -> str:
-    from gendgrl.report.aggregate import interval_text
-
     return interval_text(next((r.get("interval") for r in rows if r.get("interval")), "ci95"))
 
 
@@ -591,8 +591,6 @@ def ppo_reference(
     ppo_runs: list[Run], games: list[str], reps: int, seed: int, interval: str = "ci95"
 ) -> dict[str, Any]:
     """PPO's per-game mean returns, and its IQM over `games` when it has the same seeds on every one."""
-    from gendgrl.report.aggregate import interval_estimates
-
     per_game: dict[str, dict[str, float]] = defaultdict(dict)
     aggregate = {}
     for split in ("train", "test"):

@@ -75,6 +75,9 @@ NOT_SETTINGS_BELOW = (
     "callbacks.learning_rate_monitor",
 )
 # Short names in labels: the last part of a key, these in Greek as the paper writes them
+# the paper's column order: settings sort by it (setting_order), tables and figures follow; other algorithms
+# (and PPO) come after
+ALGO_ORDER = ("bc", "bct", "dt", "bcq", "cql", "iql")
 GREEK = {"alpha": "α", "beta": "β", "gamma": "γ", "tau": "τ", "epsilon": "ε", "lambda": "λ"}
 MISSING = "∅"  # a key one run's config does not have (e.g. below a callback another run removed)
 
@@ -506,8 +509,6 @@ def assign_variants(runs: list[Run]) -> None:
 
 
 def setting_order(algo: str, variant_order: tuple, x: float | None) -> tuple:
-    from gendgrl.report.tables import ALGO_ORDER
-
     rank = ALGO_ORDER.index(algo) if algo in ALGO_ORDER else len(ALGO_ORDER)
     return (rank, algo, variant_order, x or 0)
 

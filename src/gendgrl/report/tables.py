@@ -10,6 +10,8 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any
 
+from gendgrl.report.aggregate import interval_short, interval_text
+
 # a cell some of whose runs replayed one trajectory in every episode: its spread is not a sample's
 ONE_TRAJECTORY_MARK = "†"
 ONE_TRAJECTORY_CAPTION = (
@@ -17,8 +19,6 @@ ONE_TRAJECTORY_CAPTION = (
     "(one level, a deterministic policy): a replay, not a sample, so its spread says nothing about noise."
 )
 
-# the paper's column order; other algorithms (and PPO) follow
-ALGO_ORDER = ("bc", "bct", "dt", "bcq", "cql", "iql")
 SPLIT_TITLES = {
     "train": "train",
     "val": "validation",
@@ -145,8 +145,6 @@ def per_game_tables(per_game: list[dict[str, Any]], expected_seeds: dict[tuple, 
 
 
 def aggregate_table(rows: list[dict[str, Any]], interval: str = "ci95", reps: int | None = None) -> Table:
-    from gendgrl.report.aggregate import interval_short, interval_text
-
     short = interval_short(interval)
     header = [
         "experiment",

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from gendgrl.report.plots import _plt
 from gendgrl.report.runs import Run, setting_label, setting_order
 from gendgrl.report.tables import Table, block_name
 
@@ -185,8 +186,6 @@ def figures(figs: Any, all_rows: list[dict]) -> None:
 def plot_performance(figs: Any, name: str, title: str, group_rows: list[dict]) -> None:
     """The paper's "Performance on WebShop": score and success rate per algorithm, train and test bars,
     mean ± std over seeds."""
-    from gendgrl.report.plots import _plt
-
     plt = _plt()
     order = {(r["setting"], r["algo"]): tuple(r["order"]) for r in group_rows}
     settings = sorted(order, key=order.get)
@@ -226,8 +225,6 @@ def plot_scaling(figs: Any, name: str, title: str, group_rows: list[dict]) -> No
     """The paper's "webshop_scaling": score (top) and success rate (bottom) against the number of episodes
     (evenly spaced, as the paper's), a column per setting (an algorithm, or each of its variants), train and
     test lines with ± std bands."""
-    from gendgrl.report.plots import _plt
-
     order = {r["setting"]: tuple(r["order"]) for r in group_rows}
     algos = sorted(order, key=order.get)  # setting labels: bc, cql, bcq threshold=0.1, ...
     xs = sorted({r["x"] for r in group_rows if r["x"] is not None})
