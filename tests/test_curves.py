@@ -45,7 +45,10 @@ def test_the_report_rebuilds_the_same_curves_from_the_committed_copies(sweep, tm
     assert bc["seeds"] == [0, 1] and bc["finished"] == 2
     assert [c["updates"] for c in bc["curve"]] == [2, 4, 6]
     assert all(c["low"] <= c["mean"] <= c["high"] for c in bc["curve"])
-    assert bc["precision"] == ["32-true"] and bc["seconds_per_update"] > 0
+    # what `precision: auto` gave the runs on this machine (bf16-mixed on a CPU with bf16 units)
+    resolved = json.loads((sweep / "bc" / "seed0" / "results.json").read_text())["precision"]["resolved"]
+    assert bc["precision"] == [resolved] and resolved in ("32-true", "bf16-mixed")
+    assert bc["seconds_per_update"] > 0
     assert (out / "curves.png").stat().st_size > 0 and "| bc | 2 (2) |" in (out / "curves.md").read_text()
     committed = out / "runs" / "bc" / "seed1"
     assert sorted(p.name for p in committed.iterdir()) == ["curve.json", "results.json", "run.json"]
