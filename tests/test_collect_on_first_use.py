@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from gendgrl.data import store as store_lib
-from gendgrl.data.modules import DatasetNotFoundError, OfflineDataModule
+from gendgrl.data.modules import DatasetNotFoundError
+from gendgrl.datasets import procgen_data
 from gendgrl.quickstart import shipped_checkpoint
 
 
@@ -22,7 +23,7 @@ def datamodule(tmp_path, checkpoint):
         "seed": 3,
         "overrides": ["recipe.num_transitions=200", "recipe.levels.stop=5", "num_envs=4", "threads=1"],
     }
-    return OfflineDataModule(
+    return procgen_data(
         name="mini",
         store_dir=str(tmp_path / "stores" / "mini"),
         raw_dir=str(tmp_path / "raw" / "mini"),
@@ -62,7 +63,7 @@ def test_a_missing_behaviour_policy_is_said_before_any_work(tmp_path):
 
 def test_a_failed_collection_names_the_command_and_leaves_no_store(tmp_path):
     dm = datamodule(tmp_path, shipped_checkpoint("starpilot"))
-    dm.collect["recipe"] = "no_such_recipe"
+    dm.source.collect["recipe"] = "no_such_recipe"
     with pytest.raises(
         store_lib.StoreError, match=r"collecting dataset 'mini' failed .* recipe=no_such_recipe"
     ):
@@ -75,20 +76,20 @@ def test_a_dataset_collected_with_other_settings_is_not_reused(tmp_path):
     datamodule(tmp_path, shipped_checkpoint("starpilot")).setup()
     made = (tmp_path / "stores" / "mini").stat().st_mtime_ns
     bigger = datamodule(tmp_path, shipped_checkpoint("starpilot"))
-    bigger.collect["overrides"] = ["recipe.num_transitions=400", "recipe.levels.stop=5", "num_envs=4"]
+    bigger.source.collect["overrides"] = ["recipe.num_transitions=400", "recipe.levels.stop=5", "num_envs=4"]
     with pytest.raises(
         store_lib.StoreError, match=r"collected with other dataset.collect settings .*overrides"
     ):
         bigger.setup()
     other_policy = datamodule(tmp_path, shipped_checkpoint("coinrun"))
-    other_policy.collect["game"] = "starpilot"
+    other_policy.source.collect["game"] = "starpilot"
     with pytest.raises(
         store_lib.StoreError, match=r"differ in: checkpoints; checkpoints: .* now\); delete both"
     ):
         other_policy.check_available()
     # how collect.py runs (threads, progress) and the order of the overrides are not what it collects
     same = datamodule(tmp_path, shipped_checkpoint("starpilot"))
-    same.collect["overrides"] = [
+    same.source.collect["overrides"] = [
         "threads=2",
         "num_envs=4",
         "recipe.levels.stop=5",
@@ -109,7 +110,7 @@ from pathlib import Path
 from test_collect_on_first_use import datamodule
 from gendgrl.quickstart import shipped_checkpoint
 dm = datamodule(Path({str(tmp_path)!r}), shipped_checkpoint("starpilot"))
-dm.collect["overrides"] = ["recipe.num_transitions=200000", "num_envs=2", "threads=1"]
+dm.source.collect["overrides"] = ["recipe.num_transitions=200000", "num_envs=2", "threads=1"]
 dm.prepare_data()
 """
     parent = subprocess.Popen([sys.executable, "-c", script])

@@ -9,16 +9,16 @@ from pathlib import Path
 import numpy as np
 
 from gendgrl.data.convert import convert_episodes
-from gendgrl.data.modules import OfflineDataModule
 from gendgrl.data.store import EpisodeStore
 from gendgrl.data.synthetic import decode_frame, write_synthetic_episodes
+from gendgrl.datasets import procgen_data
 
 SYNTHETIC = {"num_episodes": 30, "levels": {"start": 0, "stop": 10}, "min_len": 30, "max_len": 60, "seed": 3}
 
 
 def _first_use(root: str, barrier) -> tuple[int, int]:
     """What every job of a sweep does: build the DataModule and set it up (generate, convert, open)."""
-    data = OfflineDataModule(
+    data = procgen_data(
         name="synthetic",
         store_dir=f"{root}/stores/bigfish",
         raw_dir=f"{root}/raw/bigfish",

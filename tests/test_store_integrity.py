@@ -23,6 +23,7 @@ from gendgrl.data.episodes import EpisodeError, EpisodeNameError
 from gendgrl.data.modules import OfflineDataModule
 from gendgrl.data.store import StoreError, verify_store
 from gendgrl.data.synthetic import make_synthetic_store, write_synthetic_episodes
+from gendgrl.datasets import procgen_data
 from gendgrl.runs import ConfigError
 from gendgrl.train import train
 
@@ -111,7 +112,7 @@ def test_a_checksums_block_listing_a_file_the_store_has_not_is_damage(store_dir,
 
 def _synthetic_module(root: Path, **spec) -> OfflineDataModule:
     recipe = {"num_episodes": 12, "levels": {"start": 0, "stop": 5}, "min_len": 5, "max_len": 9, "seed": 0}
-    return OfflineDataModule(
+    return procgen_data(
         name="synthetic",
         store_dir=str(root / "stores" / "bigfish"),
         raw_dir=str(root / "raw" / "bigfish"),
@@ -190,13 +191,13 @@ def test_a_changed_synthetic_recipe_rebuilds_the_store_naming_the_difference(tmp
     first = _synthetic_module(tmp_path)
     first.setup()
     assert first.store.num_episodes == 12
-    with caplog.at_level(logging.WARNING, logger="gendgrl.data.modules"):
+    with caplog.at_level(logging.WARNING, logger="gendgrl.datasets"):
         second = _synthetic_module(tmp_path, num_episodes=7)
         second.setup()
     assert second.store.num_episodes == 7
     assert "dataset.synthetic differs: num_episodes: 12 then, 7 now" in caplog.text
     caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="gendgrl.data.modules"):
+    with caplog.at_level(logging.WARNING, logger="gendgrl.datasets"):
         _synthetic_module(tmp_path, num_episodes=7).setup()  # the same recipe: reused, nothing said
     assert "rebuilding" not in caplog.text
 

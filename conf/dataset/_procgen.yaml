@@ -1,5 +1,5 @@
 # Shared by the Procgen dataset configs (not selectable on its own).
-_target_: gendgrl.data.modules.OfflineDataModule
+_target_: gendgrl.datasets.procgen_data  # an OfflineDataModule over the store this resolves to
 name: ???
 category: ???
 raw_dir: ${paths.data_dir}/procgen/${.category}/${env.game}

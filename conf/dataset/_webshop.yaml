@@ -1,5 +1,5 @@
 # Shared by the WebShop dataset configs (not selectable on its own): gendgrl.data.webshop.
-_target_: gendgrl.data.webshop_module.WebShopDataModule
+_target_: gendgrl.datasets.webshop_data  # a WebShopDataModule over the store this resolves to
 name: ???
 store_dir: ${paths.data_dir}/stores/webshop/${oc.select:env.tag,generated}/${.name}
 raw_file: ${paths.data_dir}/webshop/${oc.select:env.tag,generated}/${.name}.jsonl  # converted into store_dir on first use

@@ -53,7 +53,7 @@ def validate(cfg: DictConfig) -> type:
             f"algorithm {cfg.algo.name!r} does not support env {cfg.env.name!r} "
             f"(it supports: {', '.join(algo_cls.supported_envs)})"
         )
-    webshop_data = str(cfg.dataset.get("_target_", "")).endswith("WebShopDataModule")
+    webshop_data = str(cfg.dataset.get("_target_", "")).endswith(("webshop_data", "WebShopDataModule"))
     if webshop_data != (cfg.env.name == "webshop"):
         raise ConfigError(
             f"dataset {cfg.dataset.name!r} is {'a' if webshop_data else 'not a'} WebShop dataset but env "

@@ -251,11 +251,11 @@ def test_a_boolean_goal_index_is_not_goal_one(shop, episodes):
 # ------------------------------------------------------------------------------------ training data, queries
 def test_an_il_dataset_without_its_checkpoint_stops_at_start_up(tmp_path):
     from gendgrl.data.modules import DatasetNotFoundError
-    from gendgrl.data.webshop_module import WebShopDataModule
+    from gendgrl.datasets import webshop_data
     from gendgrl.runs import USER_ERRORS
 
-    data = WebShopDataModule("webshop_il_100", str(tmp_path / "store"), env={},
-                             generate={"kind": "il", "checkpoint": str(tmp_path / "nope.ckpt")})  # fmt: skip
+    data = webshop_data("webshop_il_100", str(tmp_path / "store"), env={},
+                        generate={"kind": "il", "checkpoint": str(tmp_path / "nope.ckpt")})  # fmt: skip
     with pytest.raises(DatasetNotFoundError, match=r"nope.ckpt' is not a file: train one with `python train"):
         data.check_available()
     assert issubclass(WebShopStoreError, USER_ERRORS)  # train.py prints store errors in one line

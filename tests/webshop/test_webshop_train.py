@@ -173,7 +173,7 @@ def test_bc_logs_choice_accuracy_per_step_kind_on_training_and_held_out_demonstr
     data = instantiate(cfg.dataset, _convert_="all")
     data.setup()
     splits = data.splits()
-    record = json.loads(Path(str(data.raw_file) + ".recipe.json").read_text())
+    record = json.loads(Path(str(data.source.raw_file) + ".recipe.json").read_text())
     assert record["validation"]["episodes"] == 3 and record["episodes"] == 6 and "labels" in record
     held = [g for g in data.store.goal_indices if g in splits["validation"]]
     assert len(held) == 3 and len(data.keep) == 6  # the held-out episodes are never trained on

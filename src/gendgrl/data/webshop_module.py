@@ -1,19 +1,20 @@
 """The WebShop DataModule: (state, offered actions, chosen action) transitions from a WebShop store
-(`gendgrl.data.webshop`), as the original's loaders build them, in seeded minibatches; generates and converts
-its dataset on first use. Kept apart from the store so that `gendgrl-dataset` never imports Lightning."""
+(`gendgrl.data.webshop`), as the original's loaders build them, in seeded minibatches. It only opens the
+store: what makes a missing one (a recipe's rollouts, a conversion) is its `source`, from `gendgrl.datasets`.
+Kept apart from the store so that `gendgrl-dataset` never imports Lightning."""
 
 from __future__ import annotations
 
 import random
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import lightning as L
 import numpy as np
 import torch
 
-from gendgrl.data.locking import store_lock
+from gendgrl.data.modules import StoreSource, _Epochs, missing_store
 from gendgrl.data.webshop import (
     MAX_ACTIONS,
     NEXT_ACTION_SETS,
@@ -21,13 +22,12 @@ from gendgrl.data.webshop import (
     WebShopStoreError,
     _read_meta,
     catalogue_fingerprint,
-    convert_webshop,
     is_webshop_store,
     shop_goal_list,
     store_goal_list,
     store_splits,
 )
-from gendgrl.data.webshop_episodes import STEP_KINDS, WebShopEpisode, WebShopEpisodeError, step_kind
+from gendgrl.data.webshop_episodes import STEP_KINDS, WebShopEpisode, step_kind
 
 
 def reduce_action_set(actions: list[str], label: int, rng: random.Random) -> tuple[list[str], int]:
@@ -97,12 +97,19 @@ class _Batches:
         return batch
 
 
-class WebShopDataModule(L.LightningDataModule):
-    """Transitions of one WebShop store for BC/BCQ/CQL; the store is converted or generated on first use.
+class WebShopStoreSource(StoreSource, Protocol):
+    """A WebShop store's source also says how a store that no longer fits the env is made again."""
 
-    `raw_file`: a JSONL file converted into `store_dir` when the store is missing. `generate`: a recipe
-    (gendgrl.online.webshop_collect) that writes the JSONL file when that is missing too. `train_split`: the
-    goal split whose episodes are trained on (the original keeps goals [1500, N)); null = every episode.
+    def remake_note(self) -> str:
+        """For a store that no longer fits the env: how it is made again ("" when it is not made here)."""
+
+
+class WebShopDataModule(L.LightningDataModule):
+    """Transitions of one WebShop store for BC/BCQ/CQL; `source` makes the store when it is missing
+    (`gendgrl.datasets.WebShopSource`: a JSONL file converted, written first by a recipe when it is missing).
+
+    `train_split`: the goal split whose episodes are trained on (the original keeps goals [1500, N)); null =
+    every episode.
     A split is read with the store's goal list, so a store converted with another list than the env's
     (another shop's human_goals.json) is refused when `train_split` is set (`check_goal_list`).
     """
@@ -112,17 +119,14 @@ class WebShopDataModule(L.LightningDataModule):
         name: str,
         store_dir: str,
         env: dict,
-        raw_file: str | None = None,
-        generate: dict | None = None,
         encoder: str = "minilm",
         batch_size: int = 1,
         train_split: str | None = "train",
         next_action_set: str = "current",
         steps_per_epoch: int | None = None,
         seed: int = 0,
-        skip_bad: bool = False,
-        fetch_hint: str = "",
         batch_kind: str = "webshop",
+        source: WebShopStoreSource | None = None,
         **_: Any,
     ):
         super().__init__()
@@ -131,41 +135,21 @@ class WebShopDataModule(L.LightningDataModule):
         if next_action_set not in NEXT_ACTION_SETS:
             raise ValueError(f"unknown next_action_set {next_action_set!r}; choose one of {NEXT_ACTION_SETS}")
         self.name, self.store_dir, self.env_cfg = name, Path(store_dir), dict(env)
-        self.raw_file = Path(raw_file) if raw_file else None
-        self.generate = dict(generate) if generate else None
         self.encoder, self.batch_size, self.train_split = encoder, batch_size, train_split
         self.next_action_set, self.steps_per_epoch, self.seed = next_action_set, steps_per_epoch, seed
-        self.skip_bad, self.fetch_hint = skip_bad, fetch_hint
+        self.source = source  # None: the store must be there already
         self.store: WebShopStore | None = None
         self.keep: list[int] = []
         self.transitions: list[dict] = []
         self.validation_transitions: list[dict] = []
 
     def check_available(self) -> None:
-        from gendgrl.data.modules import DatasetNotFoundError
-
+        if self.source is not None:
+            self.source.check_available()
+        elif not is_webshop_store(self.store_dir):
+            raise missing_store(self.name, [str(self.store_dir)], "WebShop store")
         if is_webshop_store(self.store_dir):
             self.check_goal_list(_read_meta(self.store_dir))  # before the model is built (train.py)
-            return
-        if self.raw_file and self.raw_file.is_file():
-            return
-        if self.generate:
-            checkpoint = self.generate.get("checkpoint")
-            if self.generate.get("kind") == "il" and not (checkpoint and Path(checkpoint).is_file()):
-                raise DatasetNotFoundError(  # at start-up, not after the shop and the encoder are loaded
-                    f"dataset {self.name!r} is rolled out by a BC policy, but dataset.generate.checkpoint="
-                    f"{checkpoint!r} is not a file: train one with `python train.py env=webshop "
-                    "dataset=webshop_expert algo=bc`, then pass dataset.generate.checkpoint="
-                    "<run>/checkpoints/<best>.ckpt"
-                )
-            return
-
-        hint = f"\nTo get it: {self.fetch_hint}" if self.fetch_hint else ""
-        raise DatasetNotFoundError(
-            f"dataset {self.name!r} not found: no WebShop store at {self.store_dir}"
-            + (f" and no file {self.raw_file}" if self.raw_file else "")
-            + f". Set paths.data_dir (or $GENDGRL_DATA_DIR) to where your datasets live.{hint}"
-        )
 
     def shop(self):
         from gendgrl.envs.webshop.factory import make_shop
@@ -174,28 +158,8 @@ class WebShopDataModule(L.LightningDataModule):
 
     def prepare_data(self) -> None:
         self.check_available()
-        if is_webshop_store(self.store_dir):
-            return
-        self.store_dir.parent.mkdir(parents=True, exist_ok=True)
-        from gendgrl.online.webshop_collect import RecipeError
-
-        with store_lock(self.store_dir):  # a sweep's jobs: one generates and converts, the others wait
-            if not is_webshop_store(self.store_dir):
-                try:
-                    self._build()
-                except (RecipeError, WebShopEpisodeError) as exc:  # a one-line error in train.py
-                    raise WebShopStoreError(f"dataset {self.name!r}: {exc}") from None
-
-    def _build(self) -> None:
-        if self.generate and not (self.raw_file and self.raw_file.is_file()):
-            from gendgrl.online.webshop_collect import run_recipe
-
-            raw = self.raw_file or self.store_dir.with_name(self.store_dir.name + ".jsonl")
-            run_recipe(self.generate, self.env_cfg, raw)
-            self.raw_file = raw
-        # a recipe's rollouts repeat goals, and a deterministic policy its episodes: those are its data
-        convert_webshop(self.raw_file, self.store_dir, shop=self.shop(), skip_bad=self.skip_bad,
-                        allow_repeats=bool(self.generate))  # fmt: skip
+        if self.source is not None:
+            self.source.prepare()
 
     def splits(self) -> dict:
         from gendgrl.envs.webshop.factory import shop_splits
@@ -218,12 +182,7 @@ class WebShopDataModule(L.LightningDataModule):
         made_on = (meta.get("shop") or {}).get("catalogue")
         here = catalogue_fingerprint(shop)
         if made_on is not None and made_on != here:
-            again = (
-                f"; it is generated on first use, so removing {self.store_dir} and {self.raw_file} makes it "
-                "again on this catalogue"
-                if self.generate
-                else ""
-            )
+            again = self.source.remake_note() if self.source is not None else ""
             raise WebShopStoreError(
                 f"the store {self.store_dir} was made on catalogue {made_on}, but env is catalogue {here}: "
                 "its goal indices would be wrong. Give each catalogue its own env.tag (dataset paths use "
@@ -306,8 +265,6 @@ class WebShopDataModule(L.LightningDataModule):
                 for t in transitions]  # fmt: skip
 
     def train_dataloader(self):
-        from gendgrl.data.modules import _Epochs
-
         self.setup()
         return _Epochs(self, _Batches(self.transitions, self.batch_size, self.seed, self.next_action_set),
                        self.steps_per_epoch)  # fmt: skip
