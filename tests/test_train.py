@@ -30,12 +30,17 @@ def _datasets() -> list[str]:
     return sorted(p.stem for p in (REPO / "conf" / "dataset").glob("*.yaml") if not p.stem.startswith("_"))
 
 
+# datasets stored under another name than their config's: the mini WebShop data of the page reader, and the
+# expert's under the name the committed docs/results/webshop_mini/ table was made with
+STORED_AS = {"webshop_mini": "webshop_mini_reader", "webshop_mini_expert": "webshop_mini"}
+
+
 @pytest.mark.parametrize("algo", _algos())
 @pytest.mark.parametrize("dataset", _datasets())
 def test_every_algo_and_dataset_config_resolves(tmp_path, algo, dataset):
     cfg = tiny_config(tmp_path, f"algo={algo}", f"dataset={dataset}")
     resolved = OmegaConf.to_container(cfg, resolve=True)
-    assert resolved["dataset"]["name"] == dataset
+    assert resolved["dataset"]["name"] == STORED_AS.get(dataset, dataset)
     assert resolved["algo"]["name"] == algo
     assert str(tmp_path / "data") in resolved["dataset"]["store_dir"]
 
