@@ -42,7 +42,10 @@ def test_a_ckpt_path_that_is_not_a_checkpoint_is_named(tmp_path, content):
 
 def test_a_store_of_another_game_is_refused_before_training(tmp_path):
     make_synthetic_store(tmp_path, num_episodes=4, game="coinrun")
-    cfg = tiny_config(tmp_path, f"dataset.store_dir={tmp_path / 'store'}", "env.game=bigfish")
+    # a dataset that only opens its store (a synthetic one would rebuild a store without its recipe)
+    cfg = tiny_config(
+        tmp_path, "dataset=procgen_expert_1m", f"dataset.store_dir={tmp_path / 'store'}", "env.game=bigfish"
+    )
     with pytest.raises(
         ConfigError, match="holds coinrun episodes but env.game=bigfish: pass env.game=coinrun"
     ):

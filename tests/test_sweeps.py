@@ -22,7 +22,8 @@ REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = sorted(
     p.stem
     for p in (REPO / "conf" / "experiment").glob("*.yaml")
-    if not p.stem.startswith(("webshop", "mini_"))
+    # the paper's experiments; the CPU-scale studies (mini_*, budget: a development setting on one game) are not
+    if not p.stem.startswith(("webshop", "mini_")) and p.stem != "budget"
 )
 
 

@@ -175,7 +175,8 @@ def test_the_webshop_hyperparameter_sweeps_are_the_appendixs_grids():
     for experiment, (algo, grid) in grids.items():
         cfg = _compose(f"experiment={experiment}")
         assert cfg.algo.name == algo and cfg.env.name == "webshop" and cfg.dataset.name == "webshop_human"
-        assert dict(cfg.hydra.sweeper.params) == {**grid, "seed": "0"}  # one trial each
+        # one trial each; values as the sweeper writes them into overrides (`seed: 0` in the file)
+        assert {k: str(v) for k, v in cfg.hydra.sweeper.params.items()} == {**grid, "seed": "0"}
         assert list(cfg.final_eval.splits) == ["train", "val", "test"]  # validation goals select
     scaling = _compose("experiment=webshop_il_scaling_bcq_threshold")
     params = scaling.hydra.sweeper.params

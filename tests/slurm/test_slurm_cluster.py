@@ -151,9 +151,10 @@ def sweeps(slurm_cluster, tmp_path_factory):
             root, "time_limit", env, "trainer.max_epochs=5", "dataset.steps_per_epoch=4", *hold(2, 10),
             *TIME_LIMIT,
         ),
-        # 3 runs in one job, the second with a learning rate that is refused; one time limit
+        # 3 runs in one job, the second selecting levels its store does not have (refused when the run opens
+        # the store: a bad value would stop the whole sweep at start-up); one time limit
         "packed": Sweep(
-            root, "packed", env, "algo.module.lr=0.0005,-1,0.001", "trainer.max_epochs=4",
+            root, "packed", env, "dataset.selection.levels=null,[100000],null", "trainer.max_epochs=4",
             "dataset.steps_per_epoch=3", *hold(1, 10), *TIME_LIMIT,
             "hydra.launcher.runs_per_gpu=3", "hydra.launcher.cpus_per_task=3",
         ),
@@ -236,8 +237,8 @@ def test_a_packed_job_with_a_failing_run_finishes_the_others(sweeps):
     code, output = sweep.wait()
     assert code != 0  # the sweep reports the failed run
     assert "3 runs, 3 per job" in output and "1 of 3 runs failed" in output
-    # the run's own reason, whether the optimizer or the config check refuses the value
-    assert re.search(r"#1 algo\.module\.lr=-1: .*learning rate", output, re.IGNORECASE), output[-4000:]
+    # the run's own reason
+    assert re.search(r"#1 dataset\.selection\.levels=\[100000\]: .*no episode on levels", output), output[-4000:]
     (job,) = sweep.job_ids()
     restarts = sweep.restarts(job)  # one time limit for the whole job (two on a loaded machine)
     assert restarts >= 1
