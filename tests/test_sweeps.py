@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = sorted(
     p.stem
     for p in (REPO / "conf" / "experiment").glob("*.yaml")
-    # the paper's experiments; the CPU-scale studies (mini_*, budget: a development setting on one game) are not
+    # the paper's experiments, not the CPU-scale studies (mini_*; budget, a development setting on one game)
     if not p.stem.startswith(("webshop", "mini_")) and p.stem != "budget"
 )
 

@@ -238,7 +238,8 @@ def test_a_packed_job_with_a_failing_run_finishes_the_others(sweeps):
     assert code != 0  # the sweep reports the failed run
     assert "3 runs, 3 per job" in output and "1 of 3 runs failed" in output
     # the run's own reason
-    assert re.search(r"#1 dataset\.selection\.levels=\[100000\]: .*no episode on levels", output), output[-4000:]
+    failed = re.search(r"#1 dataset\.selection\.levels=\[100000\]: .*no episode on levels", output)
+    assert failed, output[-4000:]
     (job,) = sweep.job_ids()
     restarts = sweep.restarts(job)  # one time limit for the whole job (two on a loaded machine)
     assert restarts >= 1
