@@ -211,7 +211,7 @@ def plot(path: Path, algos: dict[str, Any], lines: dict[str, float | None], titl
     axes[0][-1].legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")  # a one-panel figure is narrower than its title
     plt.close(fig)
 
 
