@@ -214,6 +214,9 @@ def test_the_synthetic_raw_folder_is_regenerated_only_if_it_holds_only_episodes(
 def test_ckpt_path_last_refuses_another_store_naming_both(tmp_path):
     train(tiny_config(tmp_path, "trainer.max_epochs=1"))
     (tmp_path / "run" / "results.json").unlink()  # as if killed in the second epoch
+    record = tmp_path / "run" / "store.json"
+    older = {k: v for k, v in json.loads(record.read_text()).items() if k != "recipe"}
+    record.write_text(json.dumps(older))  # as older versions wrote it: the store is told by its contents
     other = tmp_path / "other_data"
     with pytest.raises(ConfigError) as err:
         train(tiny_config(tmp_path, "trainer.max_epochs=2", "ckpt_path=last",
@@ -257,3 +260,29 @@ def test_convert_refuses_a_level_outside_procgens(tmp_path):
     paths[0].rename(src / "_".join(parts))
     with pytest.raises(EpisodeNameError, match=r"level 99999999999 is outside Procgen's \[0, 2147483647\)"):
         convert_episodes(src, tmp_path / "store")
+
+
+def test_resume_with_another_synthetic_recipe_is_refused_before_the_store_is_rebuilt(tmp_path):
+    # attack F1: the shared store was rebuilt (20 -> 25 episodes) before the resume was refused
+    train(tiny_config(tmp_path, "trainer.max_epochs=1"))
+    (tmp_path / "run" / "results.json").unlink()  # as if killed in the second epoch
+    meta = tmp_path / "data" / "stores" / "procgen" / "synthetic" / "bigfish" / "meta.json"
+    before = meta.read_bytes()
+    with pytest.raises(ConfigError) as err:
+        train(tiny_config(tmp_path, "trainer.max_epochs=2", "ckpt_path=last",
+                          "dataset.synthetic.num_episodes=25"))  # fmt: skip
+    message = str(err.value)
+    assert "num_episodes: 20 then, 25 now" in message and "dataset.synthetic.num_episodes=20" in message
+    assert meta.read_bytes() == before  # the shared store is untouched
+    assert json.loads(meta.read_text())["num_episodes"] == 20
+
+
+def test_resume_without_store_json_still_refuses_another_store(tmp_path):
+    # attack F8: the store's identity lived only in store.json; the checkpoint carries it too
+    train(tiny_config(tmp_path, "trainer.max_epochs=1"))
+    (tmp_path / "run" / "results.json").unlink()
+    (tmp_path / "run" / "store.json").unlink()
+    with pytest.raises(ConfigError, match="num_episodes: 20 then, 21 now.*continue on other data"):
+        train(tiny_config(tmp_path, "trainer.max_epochs=2", "ckpt_path=last",
+                          "dataset.synthetic.num_episodes=21", data_dir=tmp_path / "other_data"))  # fmt: skip
+    assert not (tmp_path / "run" / "store.json").exists()  # not overwritten with the other store

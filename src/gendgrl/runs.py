@@ -333,58 +333,126 @@ def check_store_game(datamodule: Any, cfg: DictConfig) -> None:
         )
 
 
+STORE_IN_CHECKPOINT = "gendgrl_store"  # the same record inside every checkpoint (store.json may be deleted)
+
+
 def _store_record(store: Any) -> dict:
-    """The store by its contents (the recorded checksums of its arrays and episode table), and where it was.
-    meta.json is left out: it holds the build time, and the same data rebuilt is the same store."""
+    """The store by its contents (the recorded checksums of its arrays and episode table), where it was, and
+    the recipe it was built from (a synthetic store's `dataset.synthetic`). meta.json is left out of the
+    contents: it holds the build time, and the same data rebuilt is the same store."""
     from gendgrl.utils import recorded_path
 
     files = dict(store.meta["checksums"]["files"])
     files.pop("meta.json", None)
     contents = hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
-    return {"store_dir": recorded_path(store.path), "contents": contents}
+    record = {"store_dir": recorded_path(store.path), "contents": contents}
+    if store.meta.get("recipe") is not None:
+        record["recipe"] = store.meta["recipe"]
+    return record
 
 
-def check_same_store(out: Path, datamodule: Any, resuming: bool) -> None:
-    """A resumed run (`ckpt_path`) trains on the store it started on, named in the run folder's store.json;
-    another store (other data folder, a rebuilt or changed store) is refused, naming both. A fresh run, or
-    one started before runs recorded their store, records it (write it once the run folder exists)."""
+def recorded_store(out: Path, ckpt_path: str | None) -> dict | None:
+    """The store a resumed run trained on: its run folder's store.json, else the record its checkpoint
+    carries (None for a run of an older version that recorded neither)."""
+    try:
+        then = json.loads((out / STORE_RECORD).read_text())
+        if isinstance(then, dict) and then.get("contents"):
+            return then
+    except (OSError, ValueError):
+        pass
+    if ckpt_path is None:
+        return None
+    import torch
+
+    try:
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False, mmap=True)
+    except Exception:  # noqa: BLE001 - check_checkpoint has refused unreadable checkpoints already
+        return None
+    then = state.get(STORE_IN_CHECKPOINT) if isinstance(state, dict) else None
+    return then if isinstance(then, dict) and then.get("contents") else None
+
+
+def check_resume_recipe(out: Path, ckpt_path: str | None, datamodule: Any) -> None:
+    """Before any store is built or rebuilt: a resumed run's `dataset.synthetic` must be the recipe of the
+    store it trained on. Otherwise preparing the data would first rebuild the shared synthetic store (other
+    runs' data) and only then find it is not the run's; refused here naming the keys that differ."""
+    source = getattr(datamodule, "source", None)
+    spec = getattr(source, "synthetic", None)
+    if ckpt_path is None or not spec:
+        return
+    from gendgrl.datasets import synthetic_recipe
+
+    then = ((recorded_store(out, ckpt_path) or {}).get("recipe") or {}).get("synthetic")
+    if not isinstance(then, dict):
+        return  # a run of an older version: the contents are compared once the store is open
+    now = synthetic_recipe(spec)
+    differ = sorted(key for key in set(then) | set(now) if then.get(key) != now.get(key))
+    if differ:
+        shown = "; ".join(f"{key}: {then.get(key)} then, {now.get(key)} now" for key in differ)
+        again = " ".join(f"dataset.synthetic.{key}={json.dumps(then.get(key))}" for key in differ)
+        raise ConfigError(
+            "ckpt_path resumes a run trained on another synthetic store: dataset.synthetic differs "
+            f"({shown}); resuming would rebuild the store and continue on other data. Pass the run's "
+            f"values again ({again}), or start a new run (another output folder, or overwrite=true)"
+        )
+
+
+def check_same_store(out: Path, datamodule: Any, ckpt_path: str | None) -> dict | None:
+    """A resumed run (`ckpt_path`) trains on the store it started on, named in the run folder's store.json
+    and in its checkpoints; another store (other data folder, a rebuilt or changed store) is refused,
+    naming both. A fresh run, or one whose store.json is gone, records it. Returns the record (for the
+    checkpoints), None for a store without checksums."""
     store = getattr(datamodule, "store", None)
     if store is None or not store.meta.get("checksums"):
-        return
+        return None
     record, path = _store_record(store), out / STORE_RECORD
-    if resuming and path.is_file():
-        try:
-            then = json.loads(path.read_text())
-        except (OSError, ValueError):
-            then = None
-        if isinstance(then, dict) and then.get("contents") != record["contents"]:
+    if ckpt_path is not None:  # resuming
+        then = recorded_store(out, ckpt_path)
+        if then is not None and then.get("contents") != record["contents"]:
             raise ConfigError(
                 f"ckpt_path resumes a run trained on the store {then.get('store_dir')} (contents "
                 f"{then.get('contents')}), but this run's store is {record['store_dir']} (contents "
                 f"{record['contents']}): resuming would continue on other data. Pass the run's dataset and "
                 "paths.data_dir again, or start a new run (another output folder, or overwrite=true)"
             )
-        return
+        if path.is_file():
+            return record
     from gendgrl.utils import atomic_write_json
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(path, record)
+    return record
 
 
-def training_callbacks(cfg: DictConfig, out: Path) -> list:
+def training_callbacks(cfg: DictConfig, out: Path, store_record: dict | None = None) -> list:
     """Callbacks every run has: preemption checkpoints, exact-resume RNG states, the NaN/inf-loss stop, the
-    loss-growth watch (results.json "loss_growth")."""
+    loss-growth watch (results.json "loss_growth"), and the store's record in every checkpoint."""
     from gendgrl.callbacks.finite_loss import LossGrowth, StopOnNonFiniteLoss
     from gendgrl.callbacks.preemption import DEFAULT_SIGNALS, ExactResume, Preemption
 
     signals = cfg.get("preemption", {}).get("signals", DEFAULT_SIGNALS)
     checkpoints = out / "checkpoints"
-    return [
+    callbacks = [
         Preemption(checkpoints, signals=list(signals or []), resume_hint=resume_command(cfg)),
         ExactResume(),
         StopOnNonFiniteLoss(str(checkpoints)),
         LossGrowth(),
     ]
+    if store_record is not None:
+        callbacks.append(_store_in_checkpoints(store_record))
+    return callbacks
+
+
+def _store_in_checkpoints(record: dict) -> Any:
+    import lightning as L
+
+    class StoreInCheckpoints(L.Callback):
+        """Writes the store's record into each checkpoint: a resume checks it even without store.json."""
+
+        def on_save_checkpoint(self, trainer: Any, pl_module: Any, checkpoint: dict) -> None:
+            checkpoint[STORE_IN_CHECKPOINT] = record
+
+    return StoreInCheckpoints()
 
 
 def __getattr__(name: str) -> Any:

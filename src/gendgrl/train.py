@@ -134,10 +134,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     datamodule = instantiate(cfg.dataset, batch_kind=algo_cls.batch_kind, _convert_="all")
     datamodule.check_available()  # before the model, the env or any data
     plan = None  # how the run evaluates (Procgen): the action rule and the train split's levels
+    store_record = None  # the store's identity, written into every checkpoint
     if cfg.env.name == "procgen":
+        runs.check_resume_recipe(out, ckpt_path, datamodule)  # before a rebuild could replace the store
         datamodule.setup()  # converts a raw folder on first use; the store's game must be env.game
         runs.check_store_game(datamodule, cfg)
-        runs.check_same_store(out, datamodule, resuming=ckpt_path is not None)  # or records it
+        store_record = runs.check_same_store(out, datamodule, ckpt_path)  # or records it
         config_checks.check_batch_size(datamodule, cfg)  # a warning when a batch is the whole selection
         data_levels = [int(level) for level in datamodule.statistics()["per_level"]]
         try:
@@ -168,7 +170,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         # LearningRateMonitor refuses to run without a logger (logger=none)
         if c is not None and (loggers or not str(c.get("_target_", "")).endswith("LearningRateMonitor"))
     ]
-    callbacks += runs.training_callbacks(cfg, out)  # preemption, exact-resume RNG, NaN/inf-loss stop
+    # preemption, exact-resume RNG, NaN/inf-loss stop, the store's record in each checkpoint
+    callbacks += runs.training_callbacks(cfg, out, store_record)
     trainer: L.Trainer = instantiate(
         cfg.trainer,
         accelerator=accelerator.resolved,
