@@ -92,6 +92,44 @@ TRAIN_CASES = [
         ["env.splits.test.start=220"],
         r"env.splits.test=\[220, inf\) overlaps env.splits.val=\[200, 250\)",
     ),
+    # the attack on issue 32's fixes: found late (F4), in a constructor (F2, F3) or not at all (F5, F10)
+    (
+        ["final_eval.train_levels=somewhere"],
+        r"final_eval.train_levels='somewhere': must be one of data, split",
+    ),
+    (
+        ["eval_action_selection=gredy"],
+        r"eval_action_selection='gredy': must be one of auto, algorithm, greedy, sample, epsilon_greedy",
+    ),
+    (
+        ["dataset.synthetic.min_len=100"],
+        r"dataset.synthetic.min_len=100: must be at most dataset.synthetic.max_len=60",
+    ),
+    (
+        ["dataset.synthetic.levels.start=5", "dataset.synthetic.levels.stop=2"],
+        r"dataset.synthetic.levels: start=5 must be below stop=2",
+    ),
+    (["dataset.synthetic.seed=-3"], r"dataset.synthetic.seed=-3: must be an integer >= 0"),
+    (["dataset.synthetic.levels=0"], r"dataset.synthetic.levels=0: must be an integer >= 1"),
+    (
+        ["algo=dt", "algo.module.n_head=3"],
+        r"algo.module.n_head=3: must divide algo.module.n_embd=128 .* e.g. algo.module.n_head=4",
+    ),
+    (
+        ["algo=dt", "+algo.module.cnn_channels=[0,-1]"],
+        r"algo.module.cnn_channels=\[0, -1\]: must be a list of integers >= 1",
+    ),
+    (
+        ["algo=dt", "+algo.module.cnn_channels=[8,8]"],
+        r"algo.module.cnn_channels=\[8, 8\]: must be a list of 3 integers",
+    ),
+    (
+        ["env.splits.val.start=100"],
+        r"env.splits.val=\[100, 250\) overlaps env.splits.train=\[0, 200\): .* "
+        "env.val_levels_may_overlap=true",
+    ),
+    (["dataset.batch_kind=frames"], r"dataset.batch_kind='frames': must be null \(train.py sets it"),
+    (["algo=dt", "dataset.batch_kind=transitions"], r"dt trains on windows"),
 ]
 
 
@@ -113,6 +151,9 @@ def test_a_bad_value_is_refused_before_anything_is_written(tmp_path, overrides, 
         ["experiment=single_level_1_expert", "algo=bc"],  # train = val = test = level 1, as in the paper
         ["mini_condition=level40_mixed"],
         ["env.splits.test.start=0", "env.test_levels_may_overlap=true"],
+        ["env.splits.val.start=100", "env.val_levels_may_overlap=true"],
+        ["algo=dt", "algo.module.n_head=4", "~dataset.synthetic.levels", "+dataset.synthetic.levels=[3,7]"],
+        ["dataset.synthetic.levels=5", "dataset.synthetic.min_len=60"],
         ["algo=cql", "algo.module.alpha=0", "algo.module.gamma=1", "algo.module.tau=1"],  # range ends
         ["algo=dt", "algo.module.decay_tokens=1e6", "algo.module.target_return=-3.5"],
         ["trainer.max_epochs=-1", "algo.module.lr=1"],

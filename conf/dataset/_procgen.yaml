@@ -5,7 +5,7 @@ category: ???
 raw_dir: ${paths.data_dir}/procgen/${.category}/${env.game}
 store_dir: ${paths.data_dir}/stores/procgen/${.category}/${env.game}
 batch_size: ${algo.batch_size}
-batch_kind: transitions  # set by train.py from the algorithm class
+batch_kind: null  # train.py sets it from the algorithm class (another value is refused)
 context_len: ${oc.select:algo.module.context_len,null}
 in_memory: false
 steps_per_epoch: null  # null = one pass over the data per epoch; N = evaluate every N steps

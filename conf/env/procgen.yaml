@@ -14,3 +14,6 @@ max_episode_steps: null
 # true: test levels may also be training or validation levels (the single-level experiments test on their
 # one training level); otherwise an overlap is refused (gendgrl.config_schema.check_level_splits)
 test_levels_may_overlap: false
+# true: validation levels may also be training levels (the single-level experiments select their checkpoint
+# on their one training level); otherwise an overlap is refused
+val_levels_may_overlap: false

@@ -12,6 +12,7 @@ env:
     val: {name: val, start: 1, stop: 2}
     test: {name: test, start: 1, stop: 2, any_level: false}
   test_levels_may_overlap: true  # the paper tests on the training level itself
+  val_levels_may_overlap: true  # and selects its checkpoint on it
 dataset:
   selection:
     levels: [1]

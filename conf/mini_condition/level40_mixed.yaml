@@ -9,6 +9,7 @@ env:
     val: {name: val, start: 40, stop: 41}
     test: {name: test, start: 40, stop: 41, any_level: false}
   test_levels_may_overlap: true  # the paper tests on the training level itself
+  val_levels_may_overlap: true  # and selects its checkpoint on it
 report:
   curve: null
   x: null

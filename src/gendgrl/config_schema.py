@@ -42,6 +42,11 @@ RESIDUAL_BLOCKS = ("official", "textbook")
 STEP_SCHEDULES = ("lightning", "original")
 # PPO's and the collector's inference precision (auto = bf16 only where native: AMX/AVX512-BF16, GPU >= sm80)
 POLICY_PRECISIONS = ("auto", "bf16", "fp32")
+# `eval_action_selection` (conf/train.yaml): the rule every evaluation of a run acts by (gendgrl.evaluation)
+EVAL_ACTION_SELECTION = ("auto", "algorithm", "greedy", "sample", "epsilon_greedy")
+# `final_eval.train_levels`: the levels the "train" split is evaluated on
+TRAIN_LEVELS = ("data", "split")
+SYNTHETIC_FRAMES = ("pattern", "random")
 MAX_LEVEL = 2**31 - 1  # procgen level seeds are int32 (gendgrl.envs.procgen.MAX_LEVEL)
 _ABSENT = object()
 _INTERVAL = re.compile(r"^\s*([\[(])\s*(-?inf|[-+0-9.e]+)\s*,\s*(-?inf|[-+0-9.e]+)\s*([\])])\s*$")
@@ -195,6 +200,12 @@ SCHEMA: dict[str, Rule] = {
     "final_eval.num_envs": Int(meaning="parallel evaluation environments"),
     "final_eval.checkpoint": Choice(("best", "last"), "best by val/return, or the last epoch's"),
     "final_eval.action_selection": Choice(("sample", "greedy"), "how PPO acts in its final evaluation"),
+    "final_eval.train_levels": Choice(
+        TRAIN_LEVELS, "data: the training levels the data covers; split: all of env.splits.train"
+    ),
+    "eval_action_selection": Choice(
+        EVAL_ACTION_SELECTION, "auto: each algorithm's own, sampling on one level; or one rule for all"
+    ),
     # ----- environment
     "env.name": Choice(("procgen", "webshop")),
     "env.game": Choice("gendgrl.envs.procgen:GAMES", "a Procgen game", when=PROCGEN),
@@ -205,6 +216,7 @@ SCHEMA: dict[str, Rule] = {
     "env.max_episode_steps": Int(meaning="steps before an evaluation episode is cut", null="the game's own"),
     "env.num_actions": Int(meaning="procgen has 15", when=PROCGEN),  # WebShop: each page has its own
     "env.test_levels_may_overlap": Bool("true: test levels may also be train/val levels (single-level)"),
+    "env.val_levels_may_overlap": Bool("true: validation levels may also be train levels (single-level)"),
     "env.num_products": Int(
         meaning="the catalogue's products", null="all of the real catalogue", when=WEBSHOP
     ),
@@ -243,6 +255,7 @@ SCHEMA: dict[str, Rule] = {
     "algo.module.n_layer": Int(meaning="transformer layers"),
     "algo.module.n_head": Int(meaning="attention heads (n_embd must be a multiple)"),
     "algo.module.n_embd": Int(meaning="embedding width"),
+    "algo.module.cnn_channels": IntList(meaning="the Nature CNN's three stage channels"),
     "algo.module.dropout": Float("[0, 1)", "dropout probability"),
     "algo.module.max_timestep": Int(meaning="timesteps with their own embedding"),
     "algo.module.betas": FloatList("[0, 1)", "AdamW's betas"),
@@ -274,6 +287,11 @@ SCHEMA: dict[str, Rule] = {
     ),
     "dataset.selection.whole_episodes": Bool("keep the last episode whole (the official DT loader)"),
     "dataset.synthetic.num_episodes": Int(meaning="synthetic episodes"),
+    "dataset.synthetic.min_len": Int(meaning="the shortest synthetic episode, in steps"),
+    "dataset.synthetic.max_len": Int(meaning="the longest synthetic episode, in steps (>= min_len)"),
+    "dataset.synthetic.seed": Int("[0, inf)", "seeds the synthetic episodes"),
+    "dataset.synthetic.frames": Choice(SYNTHETIC_FRAMES, "the synthetic frames' content"),
+    # dataset.synthetic.levels (a count, a list or a {start, stop} range) is checked by check_relations
     "dataset.in_memory": Bool("read the whole store into memory"),
     "dataset.skip_bad": Bool("convert on first use without the episode files that fail the checks"),
     "trainer.accumulate_grad_batches": Int(meaning="batches per optimizer step"),
@@ -362,6 +380,57 @@ def check_values(cfg: DictConfig, keys: Iterable[str] | None = None) -> None:
             continue  # e.g. collect.py's `checkpoint` (a file) is not PPO's checkpoint group
         check_value(key, value, cfg)
     check_level_splits(cfg)
+    check_relations(cfg)
+
+
+# ------------------------------------------------------------------------------------------ relations
+
+
+def check_relations(cfg: DictConfig) -> None:
+    """What ties two values together, or a value of several forms: checked with the table, before any file
+    is written (these used to surface as tracebacks in the model's or the dataset's constructor)."""
+    module = OmegaConf.select(cfg, "algo.module")
+    if isinstance(module, DictConfig):
+        n_head, n_embd = module.get("n_head"), module.get("n_embd")
+        if isinstance(n_head, int) and isinstance(n_embd, int) and n_head > 0 and n_embd % n_head:
+            raise ConfigError(
+                f"algo.module.n_head={n_head}: must divide algo.module.n_embd={n_embd} (each head gets "
+                f"n_embd / n_head dimensions); e.g. algo.module.n_head={_divisor_near(n_embd, n_head)}"
+            )
+        channels = module.get("cnn_channels")
+        if channels is not None and len(channels) != 3:
+            raise ConfigError(
+                f"algo.module.cnn_channels={list(channels)}: must be a list of 3 integers >= 1 "
+                "(the Nature CNN's three stage channels)"
+            )
+    synthetic = OmegaConf.select(cfg, "dataset.synthetic")
+    if isinstance(synthetic, DictConfig):
+        low, high = synthetic.get("min_len"), synthetic.get("max_len")
+        if isinstance(low, int) and isinstance(high, int) and low > high:
+            raise ConfigError(
+                f"dataset.synthetic.min_len={low}: must be at most dataset.synthetic.max_len={high} "
+                "(episode lengths are drawn from [min_len, max_len])"
+            )
+        levels = synthetic.get("levels")
+        key = "dataset.synthetic.levels"
+        if OmegaConf.is_dict(levels):
+            _split_range(key, levels)
+        elif OmegaConf.is_list(levels):
+            _check_list(key, levels)
+        elif levels is not None:
+            message = Int(meaning="levels 0..N-1").problem(key, levels)
+            if message:
+                raise ConfigError(message + ", or a list of levels, or {start, stop}")
+
+
+def _check_list(key: str, levels: Any) -> None:
+    message = IntList(f"[0, {MAX_LEVEL}]", "the levels").problem(key, list(levels))
+    if message:
+        raise ConfigError(message)
+
+
+def _divisor_near(n: int, k: int) -> int:
+    return min((d for d in range(1, n + 1) if n % d == 0), key=lambda d: (abs(d - k), -d))
 
 
 # ------------------------------------------------------------------------------------------ level splits
@@ -395,7 +464,8 @@ def _shown(levels: tuple[int, int]) -> str:
 def check_level_splits(cfg: DictConfig) -> None:
     """Procgen level splits: each 0 <= start < stop, and test levels disjoint from train and val ones,
     unless the test is the official any-level one (protocol=paper: env.splits.test.any_level=true) or
-    `env.test_levels_may_overlap=true` says so (the single-level experiments test on their training level).
+    `env.test_levels_may_overlap=true` says so (the single-level experiments test on their training level),
+    and validation levels disjoint from train ones unless `env.val_levels_may_overlap=true`.
     A collection recipe's levels (`recipe.levels`) and a selection's range (`dataset.selection.levels`)
     get the same order check."""
     selected = OmegaConf.select(cfg, "dataset.selection.levels")
@@ -408,12 +478,22 @@ def check_level_splits(cfg: DictConfig) -> None:
     ranges = {name: _split_range(f"env.splits.{name}", spec) for name, spec in splits.items()}
     if OmegaConf.select(cfg, "recipe.levels") is not None:
         _split_range("recipe.levels", cfg.recipe.levels)
+    train, val = ranges.get("train"), ranges.get("val")
+    if train is not None and val is not None and _overlap(train, val):
+        if not env.get("val_levels_may_overlap", False):
+            raise ConfigError(
+                f"env.splits.val={_shown(val)} overlaps env.splits.train={_shown(train)}: the checkpoint "
+                "would be selected on levels it trained on; pass "
+                f"env.splits.val.start={train[1]} (and a stop above it), or "
+                "env.val_levels_may_overlap=true to mean it (the single-level experiments validate on "
+                "their training level)"
+            )
     test = ranges.get("test")
     if test is None or env.get("test_levels_may_overlap", False):
         return
     for other in ("train", "val"):
         levels = ranges.get(other)
-        if levels is not None and test[0] < levels[1] and levels[0] < test[1]:
+        if levels is not None and _overlap(test, levels):
             first_unseen = max(r[1] for name, r in ranges.items() if r is not None and name != "test")
             raise ConfigError(
                 f"env.splits.test={_shown(test)} overlaps env.splits.{other}={_shown(levels)}: a "
@@ -421,6 +501,10 @@ def check_level_splits(cfg: DictConfig) -> None:
                 f"env.splits.test.start={first_unseen}, or protocol=paper (the official any-level test), "
                 "or env.test_levels_may_overlap=true to mean it"
             )
+
+
+def _overlap(a: tuple[int, int], b: tuple[int, int]) -> bool:
+    return a[0] < b[1] and b[0] < a[1]
 
 
 # ------------------------------------------------------------------------------------------ multiruns

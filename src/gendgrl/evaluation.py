@@ -8,12 +8,8 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from gendgrl.config_schema import EVAL_ACTION_SELECTION, TRAIN_LEVELS  # declared once, checked there
 from gendgrl.envs import procgen
-
-#: `eval_action_selection` (conf/train.yaml): the rule every evaluation of a run acts by
-EVAL_ACTION_SELECTION = ("auto", "algorithm", "greedy", "sample", "epsilon_greedy")
-#: `final_eval.train_levels`: the levels the "train" split is evaluated on
-TRAIN_LEVELS = ("data", "split")
 
 
 class EvaluationPlanError(ValueError):

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import hydra
 from hydra.utils import get_class, instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 import gendgrl
 from gendgrl import config_checks, config_schema, hardware, quiet, runs
@@ -58,6 +58,12 @@ def validate(cfg: DictConfig) -> type:
         raise ConfigError(
             f"dataset {cfg.dataset.name!r} is {'a' if webshop_data else 'not a'} WebShop dataset but env "
             f"is {cfg.env.name!r}: pair env=webshop with dataset=webshop_*, Procgen datasets with env=procgen"
+        )
+    kind = cfg.dataset.get("batch_kind")
+    if kind is not None and kind != algo_cls.batch_kind:  # the algorithm's batches: not a user's choice
+        raise ConfigError(
+            f"dataset.batch_kind={kind!r}: must be null (train.py sets it from the algorithm: "
+            f"{cfg.algo.name} trains on {algo_cls.batch_kind}); leave it out"
         )
     for split in cfg.final_eval.splits:
         if split not in cfg.env.splits:
@@ -131,7 +137,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 "or overwrite=true to start again"
             )
 
-    datamodule = instantiate(cfg.dataset, batch_kind=algo_cls.batch_kind, _convert_="all")
+    with open_dict(cfg):  # config_resolved.yaml records the batches the run trains on
+        cfg.dataset.batch_kind = algo_cls.batch_kind
+    datamodule = instantiate(cfg.dataset, _convert_="all")
     datamodule.check_available()  # before the model, the env or any data
     plan = None  # how the run evaluates (Procgen): the action rule and the train split's levels
     store_record = None  # the store's identity, written into every checkpoint
