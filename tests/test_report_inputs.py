@@ -218,3 +218,21 @@ def test_the_disk_pre_check_names_real_sizes(tmp_path, monkeypatch):
     writer.folder.mkdir()
     with pytest.raises(StoreError, match=r"the store needs \d[\d.]* MB more in .*, but only 30 kB are free"):
         writer._open((64, 64, 3), start_row=None)
+
+
+def test_a_finished_run_without_its_config_is_skipped_and_named_the_others_reported(tmp_path, capsys):
+    # attack F6: the run without config_resolved.yaml became a second setting ("bc =∅" vs "bc ={}") and
+    # the good runs were called missing, the file never named
+    good = [write_run(tmp_path, "bc", "miner", seed, RETURNS, per_level=False) for seed in (0, 2)]
+    bad = write_run(tmp_path, "bc", "miner", 1, RETURNS, per_level=False)
+    (bad / "config_resolved.yaml").unlink()
+    code, err = _report(capsys, str(tmp_path))
+    assert code == 2 and "Traceback" not in err and "1 unreadable" in err
+    assert f"{bad / 'config_resolved.yaml'} is missing beside its results.json" in err
+    assert "1 setting x 1 game x 2 seeds = 2 runs, 2 finished" in err  # not a second setting, none missing
+    report_main([str(tmp_path), "--no-figures", "--reps", "50", "--allow-incomplete"])
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["runs"] == 2
+    assert any(str(bad) in d and d.startswith("skipped (unreadable)") for d in report["dropped"])
+    assert not any(str(g) in " ".join(report["dropped"]) for g in good)
+    assert "=∅" not in (tmp_path / "report.md").read_text()

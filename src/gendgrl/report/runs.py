@@ -322,6 +322,14 @@ def _read_results(path: Path) -> dict[str, Any] | None:
 def _read_run(folder: Path) -> Run:
     results_path = folder / "results.json"
     results = _read_results(results_path)
+    resolved = folder / "config_resolved.yaml"
+    if results is not None and not resolved.exists() and (folder / ".hydra").is_dir():
+        # a Hydra run of gendgrl.train or PPO, which write it before training: without it the run's settings
+        # are unknown, and read from .hydra/ it would look like another setting (the good runs "missing")
+        raise ReportInputError(
+            f"{resolved} is missing beside its results.json: the run's settings are unknown; restore it, "
+            "or rerun that run with overwrite=true"
+        )
     cfg = _read_config(folder)
     overrides_path = folder / ".hydra" / "overrides.yaml"
     r = results or {}
