@@ -59,6 +59,10 @@ def _string_mean(r):
     r["splits"]["test"]["mean"] = "5"
 
 
+def _mean_not_of_returns(r):
+    r["splits"]["test"]["mean"] = 99.0  # beside returns [5.0] (attack F7)
+
+
 # (how a results.json or config_resolved.yaml is damaged, the line that names it)
 DAMAGE = [
     (_del_splits, r"results.json: has no 'splits' a mapping"),
@@ -69,6 +73,7 @@ DAMAGE = [
     (_algo_number, r"results.json: algo is 3, not an algorithm's name"),
     (_test_split_number, r"results.json: 'splits' is .*, not a mapping of split names to their results"),
     (_string_mean, r"results.json: splits.test.mean is '5'; a finished run's returns are finite numbers"),
+    (_mean_not_of_returns, r"results.json: splits.test.mean is 99.0, but the mean of its 1 returns is 5:"),
 ]
 
 

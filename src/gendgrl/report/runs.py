@@ -308,6 +308,9 @@ def _read_results(path: Path) -> dict[str, Any] | None:
                 f"{path}: splits.{name}.returns is empty beside a mean of {split['mean']!r}: a mean of no "
                 f"episodes (the file was edited or damaged); {fix}"
             )
+        returns = split.get("returns")
+        if isinstance(returns, list) and returns:
+            _check_mean_of_returns(path, name, split["mean"], returns, results)
     seed = results.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ReportInputError(f"{path}: seed is {seed!r}, not an integer; {fix}")
@@ -317,6 +320,21 @@ def _read_results(path: Path) -> dict[str, Any] | None:
     if results.get("algo") is not None and not isinstance(results["algo"], str):
         raise ReportInputError(f"{path}: algo is {results['algo']!r}, not an algorithm's name; {fix}")
     return results
+
+
+def _check_mean_of_returns(path: Path, name: str, mean: float, returns: list, results: dict) -> None:
+    """A split's mean is its returns' mean (WebShop: the score, 100 x the mean reward, and its returns are
+    the baselines' x10 episode returns, so the mean is 10 x theirs)."""
+    webshop = results.get("normalization") == "webshop_reward" or (
+        isinstance(results.get("env"), dict) and results["env"].get("name") == "webshop"
+    )
+    expected = math.fsum(returns) / len(returns) * (10.0 if webshop else 1.0)
+    if not math.isclose(mean, expected, rel_tol=1e-6, abs_tol=1e-6):
+        scale = " x 10 (WebShop's score is 100 x the mean reward)" if webshop else ""
+        raise ReportInputError(
+            f"{path}: splits.{name}.mean is {mean!r}, but the mean of its {len(returns)} returns is "
+            f"{expected:.6g}{scale}: the file was edited or damaged; {_FIX}"
+        )
 
 
 def _read_run(folder: Path) -> Run:
