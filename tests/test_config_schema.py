@@ -338,6 +338,22 @@ def test_a_bad_value_on_the_command_line_exits_2_and_leaves_no_run_folder(tmp_pa
     assert sorted(os.listdir(tmp_path)) == []
 
 
+@pytest.mark.parametrize("output_dir", [True, False], ids=["paths.output_dir set", "the default layout"])
+def test_a_refused_run_leaves_neither_hydras_folder_nor_empty_parents(tmp_path, output_dir):
+    # the attack: with paths.output_dir=X the Hydra run folder (.hydra/, train.log) stayed; with the default
+    # layout, empty outputs/train/<game>/synthetic/cql/<overrides>/ folders did
+    command = [
+        sys.executable, str(REPO / "train.py"), *TINY, "algo=cql", "algo.module.alpha=nan",
+        f"paths.log_dir={tmp_path / 'outputs'}", f"paths.data_dir={tmp_path / 'data'}",
+        *([f"paths.output_dir={tmp_path / 'X'}"] if output_dir else []),
+    ]  # fmt: skip
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "algo.module.alpha=nan: must be" in done.stdout + done.stderr
+    left = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
+    assert left in ([], ["outputs"]), left  # paths.log_dir itself may stay, empty
+
+
 def test_a_refused_second_run_writes_nothing_into_the_live_runs_folder(tmp_path):
     """A second training of a folder in use wrote its error into the first one's train.log, and would
     remove the live run's folder while it held only .hydra/ and train.log."""

@@ -282,22 +282,36 @@ def clean_run_folder(out: Path) -> list[str]:
 
 def remove_unstarted_run_folder(cfg: DictConfig) -> None:
     """Remove the folder Hydra made for a single run refused before it started: it holds only Hydra's
-    `.hydra/` and the log, and left behind it would count as an unfinished run in `gendgrl-report`. A sweep's
-    job folder stays: its log tells the sweep's owner why that job failed."""
+    `.hydra/` and the log, and left behind it would count as an unfinished run in `gendgrl-report`. With
+    `paths.output_dir` set elsewhere, Hydra's own run folder goes too, and so do the parents this left empty
+    (outputs/train/<game>/<dataset>/<algo>/<overrides>/), up to `paths.log_dir`. A sweep's job folder stays:
+    its log tells the sweep's owner why that job failed."""
     try:
         from hydra.core.hydra_config import HydraConfig
         from hydra.types import RunMode
 
-        if HydraConfig.get().mode != RunMode.RUN:
+        hydra_cfg = HydraConfig.get()
+        if hydra_cfg.mode != RunMode.RUN:
             return
     except ValueError:  # not under Hydra: nothing was made for the run
         return
-    out = Path(cfg.paths.output_dir)
-    if not out.is_dir():
-        return
-    entries = list(out.iterdir())
-    if all(e.name == ".hydra" or (e.is_file() and e.suffix == ".log") for e in entries):
+    stop = Path(OmegaConf.select(cfg, "paths.log_dir", default=".") or ".").resolve()
+    for out in {Path(cfg.paths.output_dir).resolve(), Path(hydra_cfg.runtime.output_dir).resolve()}:
+        if not out.is_dir():
+            continue
+        entries = list(out.iterdir())
+        if not all(e.name == ".hydra" or (e.is_file() and e.suffix == ".log") for e in entries):
+            continue
         shutil.rmtree(out, ignore_errors=True)
+        if str(out) in _claimed:  # its lock file, held by this process, is in the parent
+            (out.parent / f".{out.name}.run.lock").unlink(missing_ok=True)
+        parent = out.parent
+        while parent != stop and parent.is_relative_to(stop):
+            try:
+                parent.rmdir()  # only an empty folder
+            except OSError:
+                break
+            parent = parent.parent
 
 
 def resume_command(cfg: DictConfig) -> str:
