@@ -4,8 +4,11 @@ jobs, and a tiny sweep through the joblib launcher gives a report with its table
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -142,3 +145,56 @@ def test_a_tiny_sweep_through_joblib_gives_a_report(tmp_path):
     assert [(p["setting"], p["game"], p["seed"], p["status"]) for p in problems] == [
         ("cql", "bigfish", 1, "unfinished")
     ]
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads process parents from /proc")
+def test_a_killed_local_sweep_takes_its_workers_with_it(tmp_path):
+    # the attack: `train.py -m hydra/launcher=local hydra.launcher.n_jobs=2 seed=0,1 ...` killed with SIGTERM
+    # left its 2 loky workers training with parent pid 1 for over 5 minutes
+    sweep = tmp_path / "sweep"
+    command = [
+        sys.executable, str(REPO / "train.py"), "-m", "dataset=synthetic", "algo=bc", "seed=0,1",
+        "env.game=bigfish", "hydra/launcher=local", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}",
+        f"paths.data_dir={tmp_path / 'data'}", *FAST, "trainer.max_epochs=100000",
+    ]  # fmt: skip
+    sweep_process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and len(list(sweep.rglob("checkpoints/*.ckpt"))) < 2:
+            time.sleep(1)  # both jobs are training (each has saved a checkpoint)
+        assert len(list(sweep.rglob("checkpoints/*.ckpt"))) >= 2, "the sweep's jobs never trained"
+        workers = _children(sweep_process.pid)
+        assert workers
+        sweep_process.send_signal(signal.SIGTERM)
+        sweep_process.wait(timeout=30)
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(1)
+        assert not any(_alive(w) for w in workers), "workers outlived the sweep"
+        assert len(list(sweep.rglob("checkpoints/last.ckpt"))) == 2  # each stopped resumably
+    finally:
+        for pid in [sweep_process.pid, *workers]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)

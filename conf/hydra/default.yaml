@@ -24,3 +24,6 @@ callbacks:
     _target_: gendgrl.config_schema.CheckSweepValues
   prepare_stores:
     _target_: gendgrl.sweep_stores.PrepareStores
+  # a local sweep's worker processes stop (saving last.ckpt) when the sweep's process is killed
+  stop_with_the_sweep:
+    _target_: gendgrl.sweep_workers.StopWithTheSweep
