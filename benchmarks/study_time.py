@@ -50,7 +50,7 @@ def _log_times(log: Path) -> tuple[list[float], list[float]]:
         text = log.read_text(errors="replace")
     except OSError as exc:
         raise StudyTimeError(f"cannot read its train.log ({exc.strerror})") from None
-    for line in text.splitlines():
+    for number, line in enumerate(text.splitlines(), 1):
         m = LOG_TIME.match(line)
         if m is None:
             continue
@@ -58,6 +58,11 @@ def _log_times(log: Path) -> tuple[list[float], list[float]]:
             t = datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
         except ValueError:  # a bracketed line that is not a time
             continue
+        if times and t < times[-1] - 1:  # a log is appended in time order: a measured 0.0 min would be a lie
+            raise StudyTimeError(
+                f"its train.log goes back in time at line {number} ({m.group(1)} after "
+                f"{datetime.fromtimestamp(times[-1]):%Y-%m-%d %H:%M:%S}): edited, or its clock was set back"
+            )
         times.append(t)
         if INVOCATION_START in line:
             starts.append(t)

@@ -241,3 +241,21 @@ def test_a_finished_run_without_its_config_is_skipped_and_named_the_others_repor
     assert any(str(bad) in d and d.startswith("skipped (unreadable)") for d in report["dropped"])
     assert not any(str(g) in " ".join(report["dropped"]) for g in good)
     assert "=∅" not in (tmp_path / "report.md").read_text()
+
+
+def test_study_time_lists_a_log_that_goes_back_in_time_instead_of_counting_zero(tmp_path, capsys):
+    # the attack: a log whose second timestamp is before the first was counted as 0.0 min, rc 0, silently
+    from benchmarks.study_time import main
+
+    run = tmp_path / "miner/levels10/bc/seed0"
+    run.mkdir(parents=True)
+    (run / "train.log").write_text(
+        "[2026-12-17 13:00:00,000][gendgrl.train][INFO] - accelerator cpu\n"
+        "[2026-12-17 12:00:00,000][lightning][INFO] - epoch 0\n"
+    )
+    (run / "results.json").write_text("{}")
+    with pytest.raises(SystemExit) as stop:
+        main([str(tmp_path)])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.count("\n") == 1, err
+    assert "seed0 (its train.log goes back in time at line 2 (2026-12-17 12:00:00,000 after" in err
