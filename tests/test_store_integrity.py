@@ -45,6 +45,12 @@ def _edit_game(path: Path) -> None:
     (path / "meta.json").write_text(json.dumps(meta))
 
 
+def _edit_meta(path: Path, **values) -> None:
+    meta = json.loads((path / "meta.json").read_text())
+    meta.update(values)
+    (path / "meta.json").write_text(json.dumps(meta))
+
+
 def _remove_checksum(path: Path, name: str = "frames.npy") -> None:
     meta = json.loads((path / "meta.json").read_text())
     del meta["checksums"]["files"][name]
@@ -99,6 +105,26 @@ def test_a_malformed_checksums_block_is_one_line_exit_2(store_dir, block, capsys
     assert err.count("\n") == 1 and "checksums block" in err and "Traceback" not in err, err
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            {"covers": "data-only"},
+            "meta.json: its checksums block says covers='data-only'; this gendgrl knows 'whole-files'",
+        ),
+        ({"algorithm": "md99"}, "meta.json: checksum algorithm 'md99' is not known"),
+    ],
+)
+def test_a_checksums_block_of_unknown_kind_names_the_store_and_the_reason(store_dir, edit, message, capsys):
+    # the attack: covers=data-only said "lists files a store has not: meta.json"; md99 named no store
+    meta = json.loads((store_dir / "meta.json").read_text())
+    meta["checksums"].update(edit)
+    (store_dir / "meta.json").write_text(json.dumps(meta))
+    assert cli.main(["verify", str(store_dir)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{store_dir}/{message}" in err, err
+
+
 def test_a_checksums_block_listing_a_file_the_store_has_not_is_damage(store_dir, capsys):
     meta = json.loads((store_dir / "meta.json").read_text())
     meta["checksums"]["files"]["extra.npy"] = "0"
@@ -127,6 +153,15 @@ def _synthetic_module(root: Path, **spec) -> OfflineDataModule:
         ("header", lambda p: _flip_fortran_order(p / "actions.npy"), "actions.npy (header)"),
         ("size", lambda p: open(p / "dones.npy", "ab").write(b"\0" * 16), "dones.npy (size)"),  # noqa: SIM115
         ("entry", lambda p: _remove_checksum(p, "rewards.npy"), "lists no checksum for rewards.npy"),
+        # the attack: these were found while opening the store, and named no `verify`
+        ("frames header", lambda p: _flip_fortran_order(p / "frames.npy"), "frames.npy"),
+        (
+            "truncated",
+            lambda p: os.truncate(p / "rewards.npy", (p / "rewards.npy").stat().st_size - 8),
+            "rewards.npy",
+        ),  # fmt: skip
+        ("missing", lambda p: (p / "dones.npy").unlink(), "dones.npy"),
+        ("num_transitions", lambda p: _edit_meta(p, num_transitions=7), "meta.json says"),
     ],
 )
 def test_training_opens_a_store_only_if_its_cheap_checks_pass(tmp_path, case, damage, named):

@@ -148,7 +148,10 @@ class OfflineDataModule(L.LightningDataModule):
         if self.store is not None:
             return
         self.prepare_data()
-        store = store_lib.EpisodeStore.open(self.store_dir, in_memory=self.in_memory)
+        try:
+            store = store_lib.EpisodeStore.open(self.store_dir, in_memory=self.in_memory)
+        except store_lib.StoreError as exc:  # a damaged file found by opening: verify names all of them
+            raise store_lib.StoreError(store_lib.with_verify_hint(str(exc), self.store_dir)) from None
         store_lib.check_recorded(store)  # checksums present, headers, sizes and meta.json as recorded
         self.store = store
         self.selection = self.store.select(seed=self.seed, **self.selection_config)

@@ -173,8 +173,18 @@ def recorded_checksums(path: Path, meta: dict) -> dict:
             f'{path}/meta.json: its checksums block is malformed (it must be {{"algorithm": str, '
             f'"files": {{file name: checksum}}}}); {_rebuild_hint(path, meta)}'
         )
-    new_checksum(recorded["algorithm"])  # an unknown algorithm: one line saying so
-    expected = STORE_FILES if recorded.get("covers") == WHOLE_FILES else STORE_FILES[:-1]
+    try:
+        new_checksum(recorded["algorithm"])  # an unknown algorithm: one line saying so
+    except StoreError as exc:
+        raise StoreError(f"{path}/meta.json: {exc}") from None
+    covers = recorded.get("covers")
+    if covers not in (None, WHOLE_FILES):
+        raise StoreError(
+            f"{path}/meta.json: its checksums block says covers={covers!r}; this gendgrl knows "
+            f"{WHOLE_FILES!r}, or no covers key (an older store: .npy data bytes only); "
+            f"{_rebuild_hint(path, meta)}"
+        )
+    expected = STORE_FILES if covers == WHOLE_FILES else STORE_FILES[:-1]
     missing = [name for name in expected if name not in files]
     unknown = sorted(set(files) - set(expected))
     if missing or unknown:
@@ -267,6 +277,14 @@ def check_recorded(store: EpisodeStore) -> None:
             f"recorded when the store was built (changed or damaged on disk); {full}, then rebuild it with "
             f"{_rebuild_command(path, meta)}"
         )
+
+
+def with_verify_hint(message: str, path: str | os.PathLike) -> str:
+    """`message` about a damaged store, with what names all of its damage (unless it says so already, or
+    the store records no checksums to verify against)."""
+    if "gendgrl-dataset verify" in message or "records no checksums" in message or not is_store(path):
+        return message
+    return f"{message} (`gendgrl-dataset verify {path}` reads every file to name all damage)"
 
 
 def _temp_folder(store_dir: Path) -> Path:
