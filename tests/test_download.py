@@ -396,6 +396,20 @@ def test_a_server_that_ignores_range_and_drops_gets_retries_then_one_line(tmp_pa
     assert code == 2 and err.count("\n") == 1, err
     assert f"{server.url}{COINRUN.removeprefix('DGRL/')}" in err and "ignores Range" in err
     assert len(gets) == 4
+    assert "run the same command again" not in err  # it cannot resume: a rerun gets no further
+
+
+def test_a_dropping_server_gives_up_with_one_consistent_line(tmp_path, capsys):
+    # the attack: the last line ended "...TimeoutError); will resume; run the same command again to resume"
+    archive = _game_archive(tmp_path, "coinrun")
+    with _Server({COINRUN: archive}) as server:
+        server.drops = [0] * 50  # every attempt ends before its first byte
+        code = dl.main(["--category", "1M_E", "--games", "coinrun", "--root", str(tmp_path / "p"),
+                        "--base-url", server.url, "--no-store", "--retries", "1"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "giving up after 2 failed attempts" in err and "will resume" not in err
+    assert err.rstrip().endswith("; run the same command again to resume")
 
 
 def test_a_server_that_ignores_range_still_finishes_while_each_attempt_gets_further(tmp_path):

@@ -97,6 +97,12 @@ class DownloadError(RuntimeError):
     rerun_helps = True
 
 
+class ServerCannotResume(DownloadError):
+    """The server ignores Range and drops before the bytes kept: the same command again gets no further."""
+
+    rerun_helps = False
+
+
 class CorruptArchiveError(DownloadError):
     """Truncated or damaged: fetch it again."""
 
@@ -275,8 +281,7 @@ def fetch(url: str, dest: Path, timeout: float = 60.0) -> Path:
                         received += len(chunk)
                 except (OSError, ValueError, http.client.HTTPException) as exc:  # IncompleteRead, resets
                     raise TransferInterrupted(
-                        f"{url}: transfer interrupted after {received} new bytes ({type(exc).__name__}); "
-                        "will resume",
+                        f"{url}: transfer interrupted after {received} new bytes ({type(exc).__name__})",
                         received,
                         resumed,
                     ) from None
@@ -284,7 +289,7 @@ def fetch(url: str, dest: Path, timeout: float = 60.0) -> Path:
                 raise TransferInterrupted(f"{url}: the server sent less than the bytes kept", 0, False)
     size = part.stat().st_size
     if expected is not None and size != expected:
-        raise TransferInterrupted(f"{url}: got {size} of {expected} bytes; will resume", received, resumed)
+        raise TransferInterrupted(f"{url}: got {size} of {expected} bytes", received, resumed)
     os.replace(part, dest)
     return dest
 
@@ -499,7 +504,7 @@ def process(
             part.unlink(missing_ok=True)  # a page is not the start of the archive
             raise
         except TransferInterrupted as exc:
-            log.warning("%s (attempt %d)", exc, attempt)
+            log.warning("%s; retrying from the bytes kept (attempt %d)", exc, attempt)
             error, ignored_range = exc, ignored_range or not exc.resumed
             now = part.stat().st_size if part.exists() else 0
             if exc.received and now > kept:  # a slow or stalling server: not a failed attempt while the
@@ -513,7 +518,7 @@ def process(
         failed += 1
         if failed > retries:
             if ignored_range:
-                raise DownloadError(
+                raise ServerCannotResume(
                     f"giving up on {archive.url} after {failed} attempts without progress: the server "
                     "ignores Range requests (it cannot resume) and the connection ended before getting past "
                     "the bytes already kept; try another mirror (--base-url) or more --retries"
