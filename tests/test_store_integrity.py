@@ -231,6 +231,7 @@ def test_a_changed_synthetic_recipe_rebuilds_the_store_naming_the_difference(tmp
         second.setup()
     assert second.store.num_episodes == 7
     assert "dataset.synthetic differs: num_episodes: 12 then, 7 now" in caplog.text
+    assert caplog.text.count("rebuilding the synthetic store") == 1  # not again under the build lock
     caplog.clear()
     with caplog.at_level(logging.WARNING, logger="gendgrl.datasets"):
         _synthetic_module(tmp_path, num_episodes=7).setup()  # the same recipe: reused, nothing said

@@ -21,7 +21,7 @@ import logging
 import shutil
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -253,6 +253,7 @@ class ProcgenSource:
     skip_bad: bool = False
     synthetic: dict[str, Any] | None = None
     collect: dict[str, Any] | None = None
+    _said: set[str] = field(default_factory=set, init=False, repr=False)  # rebuild reasons logged already
 
     def check_available(self) -> None:
         """Cheap, before anything is loaded: the store is there or can be made, else one line saying why."""
@@ -360,7 +361,9 @@ class ProcgenSource:
                 for key in sorted(set(then) | set(now))
                 if then.get(key) != now.get(key)
             )
-        log.warning("rebuilding the synthetic store %s: %s", self.store_dir, why)
+        if why not in self._said:  # checked again under the build lock: said once
+            self._said.add(why)
+            log.warning("rebuilding the synthetic store %s: %s", self.store_dir, why)
         return False
 
     def _build_synthetic(self) -> None:
