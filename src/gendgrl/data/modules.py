@@ -106,7 +106,7 @@ class OfflineDataModule(L.LightningDataModule):
         name: str,
         store_dir: str,
         batch_size: int = 256,
-        batch_kind: str = "transitions",
+        batch_kind: str | None = "transitions",  # None (conf/dataset's, train.py sets it): transitions
         context_len: int | None = None,
         selection: dict[str, Any] | None = None,
         in_memory: bool = False,
@@ -119,6 +119,7 @@ class OfflineDataModule(L.LightningDataModule):
         self.name = name
         self.store_dir = Path(store_dir)
         self.batch_size = batch_size
+        batch_kind = batch_kind or "transitions"
         self.batch_kind = batch_kind
         self.context_len = context_len
         self.selection_config = dict(selection or {})
