@@ -59,6 +59,10 @@ def _string_mean(r):
     r["splits"]["test"]["mean"] = "5"
 
 
+def _mean_not_of_returns(r):
+    r["splits"]["test"]["mean"] = 99.0  # beside returns [5.0] (attack F7)
+
+
 # (how a results.json or config_resolved.yaml is damaged, the line that names it)
 DAMAGE = [
     (_del_splits, r"results.json: has no 'splits' a mapping"),
@@ -69,6 +73,7 @@ DAMAGE = [
     (_algo_number, r"results.json: algo is 3, not an algorithm's name"),
     (_test_split_number, r"results.json: 'splits' is .*, not a mapping of split names to their results"),
     (_string_mean, r"results.json: splits.test.mean is '5'; a finished run's returns are finite numbers"),
+    (_mean_not_of_returns, r"results.json: splits.test.mean is 99.0, but the mean of its 1 returns is 5:"),
 ]
 
 
@@ -218,3 +223,39 @@ def test_the_disk_pre_check_names_real_sizes(tmp_path, monkeypatch):
     writer.folder.mkdir()
     with pytest.raises(StoreError, match=r"the store needs \d[\d.]* MB more in .*, but only 30 kB are free"):
         writer._open((64, 64, 3), start_row=None)
+
+
+def test_a_finished_run_without_its_config_is_skipped_and_named_the_others_reported(tmp_path, capsys):
+    # attack F6: the run without config_resolved.yaml became a second setting ("bc =∅" vs "bc ={}") and
+    # the good runs were called missing, the file never named
+    good = [write_run(tmp_path, "bc", "miner", seed, RETURNS, per_level=False) for seed in (0, 2)]
+    bad = write_run(tmp_path, "bc", "miner", 1, RETURNS, per_level=False)
+    (bad / "config_resolved.yaml").unlink()
+    code, err = _report(capsys, str(tmp_path))
+    assert code == 2 and "Traceback" not in err and "1 unreadable" in err
+    assert f"{bad / 'config_resolved.yaml'} is missing beside its results.json" in err
+    assert "1 setting x 1 game x 2 seeds = 2 runs, 2 finished" in err  # not a second setting, none missing
+    report_main([str(tmp_path), "--no-figures", "--reps", "50", "--allow-incomplete"])
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["runs"] == 2
+    assert any(str(bad) in d and d.startswith("skipped (unreadable)") for d in report["dropped"])
+    assert not any(str(g) in " ".join(report["dropped"]) for g in good)
+    assert "=∅" not in (tmp_path / "report.md").read_text()
+
+
+def test_study_time_lists_a_log_that_goes_back_in_time_instead_of_counting_zero(tmp_path, capsys):
+    # the attack: a log whose second timestamp is before the first was counted as 0.0 min, rc 0, silently
+    from benchmarks.study_time import main
+
+    run = tmp_path / "miner/levels10/bc/seed0"
+    run.mkdir(parents=True)
+    (run / "train.log").write_text(
+        "[2026-12-17 13:00:00,000][gendgrl.train][INFO] - accelerator cpu\n"
+        "[2026-12-17 12:00:00,000][lightning][INFO] - epoch 0\n"
+    )
+    (run / "results.json").write_text("{}")
+    with pytest.raises(SystemExit) as stop:
+        main([str(tmp_path)])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.count("\n") == 1, err
+    assert "seed0 (its train.log goes back in time at line 2 (2026-12-17 12:00:00,000 after" in err

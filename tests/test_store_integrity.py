@@ -45,6 +45,12 @@ def _edit_game(path: Path) -> None:
     (path / "meta.json").write_text(json.dumps(meta))
 
 
+def _edit_meta(path: Path, **values) -> None:
+    meta = json.loads((path / "meta.json").read_text())
+    meta.update(values)
+    (path / "meta.json").write_text(json.dumps(meta))
+
+
 def _remove_checksum(path: Path, name: str = "frames.npy") -> None:
     meta = json.loads((path / "meta.json").read_text())
     del meta["checksums"]["files"][name]
@@ -99,6 +105,26 @@ def test_a_malformed_checksums_block_is_one_line_exit_2(store_dir, block, capsys
     assert err.count("\n") == 1 and "checksums block" in err and "Traceback" not in err, err
 
 
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            {"covers": "data-only"},
+            "meta.json: its checksums block says covers='data-only'; this gendgrl knows 'whole-files'",
+        ),
+        ({"algorithm": "md99"}, "meta.json: checksum algorithm 'md99' is not known"),
+    ],
+)
+def test_a_checksums_block_of_unknown_kind_names_the_store_and_the_reason(store_dir, edit, message, capsys):
+    # the attack: covers=data-only said "lists files a store has not: meta.json"; md99 named no store
+    meta = json.loads((store_dir / "meta.json").read_text())
+    meta["checksums"].update(edit)
+    (store_dir / "meta.json").write_text(json.dumps(meta))
+    assert cli.main(["verify", str(store_dir)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{store_dir}/{message}" in err, err
+
+
 def test_a_checksums_block_listing_a_file_the_store_has_not_is_damage(store_dir, capsys):
     meta = json.loads((store_dir / "meta.json").read_text())
     meta["checksums"]["files"]["extra.npy"] = "0"
@@ -127,6 +153,15 @@ def _synthetic_module(root: Path, **spec) -> OfflineDataModule:
         ("header", lambda p: _flip_fortran_order(p / "actions.npy"), "actions.npy (header)"),
         ("size", lambda p: open(p / "dones.npy", "ab").write(b"\0" * 16), "dones.npy (size)"),  # noqa: SIM115
         ("entry", lambda p: _remove_checksum(p, "rewards.npy"), "lists no checksum for rewards.npy"),
+        # the attack: these were found while opening the store, and named no `verify`
+        ("frames header", lambda p: _flip_fortran_order(p / "frames.npy"), "frames.npy"),
+        (
+            "truncated",
+            lambda p: os.truncate(p / "rewards.npy", (p / "rewards.npy").stat().st_size - 8),
+            "rewards.npy",
+        ),  # fmt: skip
+        ("missing", lambda p: (p / "dones.npy").unlink(), "dones.npy"),
+        ("num_transitions", lambda p: _edit_meta(p, num_transitions=7), "meta.json says"),
     ],
 )
 def test_training_opens_a_store_only_if_its_cheap_checks_pass(tmp_path, case, damage, named):
@@ -196,6 +231,7 @@ def test_a_changed_synthetic_recipe_rebuilds_the_store_naming_the_difference(tmp
         second.setup()
     assert second.store.num_episodes == 7
     assert "dataset.synthetic differs: num_episodes: 12 then, 7 now" in caplog.text
+    assert caplog.text.count("rebuilding the synthetic store") == 1  # not again under the build lock
     caplog.clear()
     with caplog.at_level(logging.WARNING, logger="gendgrl.datasets"):
         _synthetic_module(tmp_path, num_episodes=7).setup()  # the same recipe: reused, nothing said
@@ -214,6 +250,9 @@ def test_the_synthetic_raw_folder_is_regenerated_only_if_it_holds_only_episodes(
 def test_ckpt_path_last_refuses_another_store_naming_both(tmp_path):
     train(tiny_config(tmp_path, "trainer.max_epochs=1"))
     (tmp_path / "run" / "results.json").unlink()  # as if killed in the second epoch
+    record = tmp_path / "run" / "store.json"
+    older = {k: v for k, v in json.loads(record.read_text()).items() if k != "recipe"}
+    record.write_text(json.dumps(older))  # as older versions wrote it: the store is told by its contents
     other = tmp_path / "other_data"
     with pytest.raises(ConfigError) as err:
         train(tiny_config(tmp_path, "trainer.max_epochs=2", "ckpt_path=last",
@@ -257,3 +296,29 @@ def test_convert_refuses_a_level_outside_procgens(tmp_path):
     paths[0].rename(src / "_".join(parts))
     with pytest.raises(EpisodeNameError, match=r"level 99999999999 is outside Procgen's \[0, 2147483647\)"):
         convert_episodes(src, tmp_path / "store")
+
+
+def test_resume_with_another_synthetic_recipe_is_refused_before_the_store_is_rebuilt(tmp_path):
+    # attack F1: the shared store was rebuilt (20 -> 25 episodes) before the resume was refused
+    train(tiny_config(tmp_path, "trainer.max_epochs=1"))
+    (tmp_path / "run" / "results.json").unlink()  # as if killed in the second epoch
+    meta = tmp_path / "data" / "stores" / "procgen" / "synthetic" / "bigfish" / "meta.json"
+    before = meta.read_bytes()
+    with pytest.raises(ConfigError) as err:
+        train(tiny_config(tmp_path, "trainer.max_epochs=2", "ckpt_path=last",
+                          "dataset.synthetic.num_episodes=25"))  # fmt: skip
+    message = str(err.value)
+    assert "num_episodes: 20 then, 25 now" in message and "dataset.synthetic.num_episodes=20" in message
+    assert meta.read_bytes() == before  # the shared store is untouched
+    assert json.loads(meta.read_text())["num_episodes"] == 20
+
+
+def test_resume_without_store_json_still_refuses_another_store(tmp_path):
+    # attack F8: the store's identity lived only in store.json; the checkpoint carries it too
+    train(tiny_config(tmp_path, "trainer.max_epochs=1"))
+    (tmp_path / "run" / "results.json").unlink()
+    (tmp_path / "run" / "store.json").unlink()
+    with pytest.raises(ConfigError, match="num_episodes: 20 then, 21 now.*continue on other data"):
+        train(tiny_config(tmp_path, "trainer.max_epochs=2", "ckpt_path=last",
+                          "dataset.synthetic.num_episodes=21", data_dir=tmp_path / "other_data"))  # fmt: skip
+    assert not (tmp_path / "run" / "store.json").exists()  # not overwritten with the other store

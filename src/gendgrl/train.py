@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import hydra
 from hydra.utils import get_class, instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 import gendgrl
 from gendgrl import config_checks, config_schema, hardware, quiet, runs
@@ -58,6 +58,12 @@ def validate(cfg: DictConfig) -> type:
         raise ConfigError(
             f"dataset {cfg.dataset.name!r} is {'a' if webshop_data else 'not a'} WebShop dataset but env "
             f"is {cfg.env.name!r}: pair env=webshop with dataset=webshop_*, Procgen datasets with env=procgen"
+        )
+    kind = cfg.dataset.get("batch_kind")
+    if kind is not None and kind != algo_cls.batch_kind:  # the algorithm's batches: not a user's choice
+        raise ConfigError(
+            f"dataset.batch_kind={kind!r}: must be null (train.py sets it from the algorithm: "
+            f"{cfg.algo.name} trains on {algo_cls.batch_kind}); leave it out"
         )
     for split in cfg.final_eval.splits:
         if split not in cfg.env.splits:
@@ -131,13 +137,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 "or overwrite=true to start again"
             )
 
-    datamodule = instantiate(cfg.dataset, batch_kind=algo_cls.batch_kind, _convert_="all")
+    with open_dict(cfg):  # config_resolved.yaml records the batches the run trains on
+        cfg.dataset.batch_kind = algo_cls.batch_kind
+    datamodule = instantiate(cfg.dataset, _convert_="all")
     datamodule.check_available()  # before the model, the env or any data
     plan = None  # how the run evaluates (Procgen): the action rule and the train split's levels
+    store_record = None  # the store's identity, written into every checkpoint
     if cfg.env.name == "procgen":
+        runs.check_resume_recipe(out, ckpt_path, datamodule)  # before a rebuild could replace the store
         datamodule.setup()  # converts a raw folder on first use; the store's game must be env.game
         runs.check_store_game(datamodule, cfg)
-        runs.check_same_store(out, datamodule, resuming=ckpt_path is not None)  # or records it
+        store_record = runs.check_same_store(out, datamodule, ckpt_path)  # or records it
         config_checks.check_batch_size(datamodule, cfg)  # a warning when a batch is the whole selection
         data_levels = [int(level) for level in datamodule.statistics()["per_level"]]
         try:
@@ -168,7 +178,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         # LearningRateMonitor refuses to run without a logger (logger=none)
         if c is not None and (loggers or not str(c.get("_target_", "")).endswith("LearningRateMonitor"))
     ]
-    callbacks += runs.training_callbacks(cfg, out)  # preemption, exact-resume RNG, NaN/inf-loss stop
+    # preemption, exact-resume RNG, NaN/inf-loss stop, the store's record in each checkpoint
+    callbacks += runs.training_callbacks(cfg, out, store_record)
     trainer: L.Trainer = instantiate(
         cfg.trainer,
         accelerator=accelerator.resolved,

@@ -106,7 +106,7 @@ class OfflineDataModule(L.LightningDataModule):
         name: str,
         store_dir: str,
         batch_size: int = 256,
-        batch_kind: str = "transitions",
+        batch_kind: str | None = "transitions",  # None (conf/dataset's, train.py sets it): transitions
         context_len: int | None = None,
         selection: dict[str, Any] | None = None,
         in_memory: bool = False,
@@ -119,6 +119,7 @@ class OfflineDataModule(L.LightningDataModule):
         self.name = name
         self.store_dir = Path(store_dir)
         self.batch_size = batch_size
+        batch_kind = batch_kind or "transitions"
         self.batch_kind = batch_kind
         self.context_len = context_len
         self.selection_config = dict(selection or {})
@@ -148,7 +149,10 @@ class OfflineDataModule(L.LightningDataModule):
         if self.store is not None:
             return
         self.prepare_data()
-        store = store_lib.EpisodeStore.open(self.store_dir, in_memory=self.in_memory)
+        try:
+            store = store_lib.EpisodeStore.open(self.store_dir, in_memory=self.in_memory)
+        except store_lib.StoreError as exc:  # a damaged file found by opening: verify names all of them
+            raise store_lib.StoreError(store_lib.with_verify_hint(str(exc), self.store_dir)) from None
         store_lib.check_recorded(store)  # checksums present, headers, sizes and meta.json as recorded
         self.store = store
         self.selection = self.store.select(seed=self.seed, **self.selection_config)

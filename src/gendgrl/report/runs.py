@@ -308,6 +308,9 @@ def _read_results(path: Path) -> dict[str, Any] | None:
                 f"{path}: splits.{name}.returns is empty beside a mean of {split['mean']!r}: a mean of no "
                 f"episodes (the file was edited or damaged); {fix}"
             )
+        returns = split.get("returns")
+        if isinstance(returns, list) and returns:
+            _check_mean_of_returns(path, name, split["mean"], returns, results)
     seed = results.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ReportInputError(f"{path}: seed is {seed!r}, not an integer; {fix}")
@@ -319,9 +322,32 @@ def _read_results(path: Path) -> dict[str, Any] | None:
     return results
 
 
+def _check_mean_of_returns(path: Path, name: str, mean: float, returns: list, results: dict) -> None:
+    """A split's mean is its returns' mean (WebShop: the score, 100 x the mean reward, and its returns are
+    the baselines' x10 episode returns, so the mean is 10 x theirs)."""
+    webshop = results.get("normalization") == "webshop_reward" or (
+        isinstance(results.get("env"), dict) and results["env"].get("name") == "webshop"
+    )
+    expected = math.fsum(returns) / len(returns) * (10.0 if webshop else 1.0)
+    if not math.isclose(mean, expected, rel_tol=1e-6, abs_tol=1e-6):
+        scale = " x 10 (WebShop's score is 100 x the mean reward)" if webshop else ""
+        raise ReportInputError(
+            f"{path}: splits.{name}.mean is {mean!r}, but the mean of its {len(returns)} returns is "
+            f"{expected:.6g}{scale}: the file was edited or damaged; {_FIX}"
+        )
+
+
 def _read_run(folder: Path) -> Run:
     results_path = folder / "results.json"
     results = _read_results(results_path)
+    resolved = folder / "config_resolved.yaml"
+    if results is not None and not resolved.exists() and (folder / ".hydra").is_dir():
+        # a Hydra run of gendgrl.train or PPO, which write it before training: without it the run's settings
+        # are unknown, and read from .hydra/ it would look like another setting (the good runs "missing")
+        raise ReportInputError(
+            f"{resolved} is missing beside its results.json: the run's settings are unknown; restore it, "
+            "or rerun that run with overwrite=true"
+        )
     cfg = _read_config(folder)
     overrides_path = folder / ".hydra" / "overrides.yaml"
     r = results or {}
