@@ -24,6 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 # (overrides, the message's start): every case of issue 32 that a training run met late or not at all
 TRAIN_CASES = [
+    (["+dataset.synthetic.foo=1"], r"dataset.synthetic.foo: not a parameter of the synthetic episodes"),
     (["algo=cql", "algo.module.alpha=-5"], r"algo.module.alpha=-5: must be a finite number >= 0 \(CQL"),
     (["algo=cql", "algo.module.alpha=nan"], r"algo.module.alpha=nan: must be a finite number >= 0"),
     (["algo=iql", "algo.module.beta=-3"], r"algo.module.beta=-3: must be a finite number >= 0 \(IQL"),
@@ -435,3 +436,13 @@ def test_every_number_and_flag_of_the_training_config_has_a_rule(overrides):
 def test_webshop_and_trainer_values_are_in_the_table(override, message):
     with pytest.raises(ConfigError, match=message):
         check_values(_sweep_config("paths.output_dir=unused", "env=webshop", override))
+
+
+def test_the_synthetic_keys_are_the_generators_parameters():
+    import inspect
+
+    from gendgrl.config_schema import SYNTHETIC_KEYS
+    from gendgrl.data.synthetic import write_synthetic_episodes
+
+    parameters = list(inspect.signature(write_synthetic_episodes).parameters)
+    assert sorted(SYNTHETIC_KEYS) == sorted(p for p in parameters if p != "directory")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 
 import pytest
 from report_runs import write_run
@@ -63,6 +64,18 @@ def _mean_not_of_returns(r):
     r["splits"]["test"]["mean"] = 99.0  # beside returns [5.0] (attack F7)
 
 
+def _negative_std(r):
+    r["splits"]["test"]["std"] = -1.0
+
+
+def _episodes_not_returns(r):
+    r["splits"]["test"]["episodes"] = 3  # beside 1 return
+
+
+def _return_mean_not_of_returns(r):
+    r["splits"]["test"]["return_mean"] = 50.0  # beside returns [5.0] (the second attack)
+
+
 # (how a results.json or config_resolved.yaml is damaged, the line that names it)
 DAMAGE = [
     (_del_splits, r"results.json: has no 'splits' a mapping"),
@@ -74,6 +87,12 @@ DAMAGE = [
     (_test_split_number, r"results.json: 'splits' is .*, not a mapping of split names to their results"),
     (_string_mean, r"results.json: splits.test.mean is '5'; a finished run's returns are finite numbers"),
     (_mean_not_of_returns, r"results.json: splits.test.mean is 99.0, but the mean of its 1 returns is 5:"),
+    (_negative_std, r"results.json: splits.test.std is -1.0, below 0"),
+    (_episodes_not_returns, r"results.json: splits.test.episodes is 3 beside 1 returns"),
+    (
+        _return_mean_not_of_returns,
+        r"results.json: splits.test.return_mean is 50.0, but its 1 returns' mean is 5",
+    ),
 ]
 
 
@@ -225,12 +244,19 @@ def test_the_disk_pre_check_names_real_sizes(tmp_path, monkeypatch):
         writer._open((64, 64, 3), start_row=None)
 
 
-def test_a_finished_run_without_its_config_is_skipped_and_named_the_others_reported(tmp_path, capsys):
+@pytest.mark.parametrize("hydra_folder", [True, False], ids=["hydra_run", "paths_output_dir"])
+def test_a_finished_run_without_its_config_is_skipped_and_named_the_others_reported(
+    tmp_path, capsys, hydra_folder
+):
     # attack F6: the run without config_resolved.yaml became a second setting ("bc =∅" vs "bc ={}") and
-    # the good runs were called missing, the file never named
+    # the good runs were called missing, the file never named; also for a run trained with
+    # paths.output_dir=..., which has no .hydra/ folder (the second attack)
     good = [write_run(tmp_path, "bc", "miner", seed, RETURNS, per_level=False) for seed in (0, 2)]
     bad = write_run(tmp_path, "bc", "miner", 1, RETURNS, per_level=False)
     (bad / "config_resolved.yaml").unlink()
+    if not hydra_folder:
+        for run in (*good, bad):
+            shutil.rmtree(run / ".hydra")
     code, err = _report(capsys, str(tmp_path))
     assert code == 2 and "Traceback" not in err and "1 unreadable" in err
     assert f"{bad / 'config_resolved.yaml'} is missing beside its results.json" in err

@@ -386,6 +386,13 @@ def check_values(cfg: DictConfig, keys: Iterable[str] | None = None) -> None:
 # ------------------------------------------------------------------------------------------ relations
 
 
+# the keys of dataset.synthetic: write_synthetic_episodes' parameters but its folder (a test checks both)
+SYNTHETIC_KEYS = (
+    "num_episodes", "levels", "min_len", "max_len", "seed", "fmt", "obs_layout", "obs_dtype", "compress",
+    "frames", "frame_shape",
+)  # fmt: skip
+
+
 def check_relations(cfg: DictConfig) -> None:
     """What ties two values together, or a value of several forms: checked with the table, before any file
     is written (these used to surface as tracebacks in the model's or the dataset's constructor)."""
@@ -405,6 +412,12 @@ def check_relations(cfg: DictConfig) -> None:
             )
     synthetic = OmegaConf.select(cfg, "dataset.synthetic")
     if isinstance(synthetic, DictConfig):
+        unknown = sorted(set(synthetic) - set(SYNTHETIC_KEYS))
+        if unknown:  # write_synthetic_episodes' parameters: another key would fail after the rebuild began
+            raise ConfigError(
+                f"dataset.synthetic.{unknown[0]}: not a parameter of the synthetic episodes (a typo?); they "
+                f"are {', '.join(SYNTHETIC_KEYS)}"
+            )
         low, high = synthetic.get("min_len"), synthetic.get("max_len")
         if isinstance(low, int) and isinstance(high, int) and low > high:
             raise ConfigError(

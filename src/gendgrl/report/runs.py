@@ -311,6 +311,21 @@ def _read_results(path: Path) -> dict[str, Any] | None:
         returns = split.get("returns")
         if isinstance(returns, list) and returns:
             _check_mean_of_returns(path, name, split["mean"], returns, results)
+            if "episodes" in split and split["episodes"] != len(returns):
+                raise ReportInputError(
+                    f"{path}: splits.{name}.episodes is {split['episodes']!r} beside {len(returns)} returns "
+                    f"(the file was edited or damaged); {fix}"
+                )
+            raw = split.get("return_mean")  # the episode returns' own mean (Procgen and WebShop alike)
+            if raw is not None and not (
+                _finite_number(raw) and math.isclose(raw, math.fsum(returns) / len(returns), abs_tol=1e-6)
+            ):
+                raise ReportInputError(
+                    f"{path}: splits.{name}.return_mean is {raw!r}, but its {len(returns)} returns' mean is "
+                    f"{math.fsum(returns) / len(returns):.6g} (the file was edited or damaged); {fix}"
+                )
+        if split.get("std", 0.0) < 0:
+            raise ReportInputError(f"{path}: splits.{name}.std is {split['std']!r}, below 0; {fix}")
     seed = results.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ReportInputError(f"{path}: seed is {seed!r}, not an integer; {fix}")
@@ -341,9 +356,9 @@ def _read_run(folder: Path) -> Run:
     results_path = folder / "results.json"
     results = _read_results(results_path)
     resolved = folder / "config_resolved.yaml"
-    if results is not None and not resolved.exists() and (folder / ".hydra").is_dir():
-        # a Hydra run of gendgrl.train or PPO, which write it before training: without it the run's settings
-        # are unknown, and read from .hydra/ it would look like another setting (the good runs "missing")
+    if results is not None and not resolved.exists():
+        # gendgrl.train and PPO write it before training (with or without a .hydra/ folder): without it the
+        # run's settings are unknown, and it would look like another setting (the good runs "missing")
         raise ReportInputError(
             f"{resolved} is missing beside its results.json: the run's settings are unknown; restore it, "
             "or rerun that run with overwrite=true"
