@@ -60,3 +60,17 @@ def test_a_file_that_is_not_a_summary_is_one_line(tmp_path, capsys):
     assert exit_.value.code == 2
     assert "x.json: not a quickstart.json" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_each_bc_runs_results_json_is_committed_beside_its_summary(tmp_path):
+    summary = _summary(0, "32-true", [3.0, 2.0, 4.0], [0.5, -0.5, 1.5])
+    summary["plot"] = "outputs/qs/quickstart.png"
+    summary["runs"] = {n: {"results": f"outputs/qs/levels{n}/bc/results.json"} for n in ("1", "200")}
+    run = tmp_path / "qs"
+    for n in ("1", "200"):
+        (run / f"levels{n}" / "bc").mkdir(parents=True)
+        (run / f"levels{n}" / "bc" / "results.json").write_text(json.dumps({"seed": 0, "levels": n}))
+    (run / "quickstart.json").write_text(json.dumps(summary))
+    quickstart_runs.main([str(run / "quickstart.json"), "--out", str(tmp_path / "out")])
+    copied = tmp_path / "out" / "runs" / "32-true_seed0_levels200" / "results.json"
+    assert json.loads(copied.read_text()) == {"seed": 0, "levels": "200"}

@@ -2,7 +2,8 @@
 
     python -m gendgrl.report.quickstart_runs outputs/qs/*/quickstart.json --out docs/results/quickstart
 
-Each file is copied to `<out>/runs/<precision>_seed<k>.json` (its plot path dropped), and `<out>/table.md`
+Each file is copied to `<out>/runs/<precision>_seed<k>.json` (its plot path dropped), with its BC runs'
+results.json as `<precision>_seed<k>_levels<N>/results.json`, and `<out>/table.md`
 lists, per run: the CPU and the precision BC trained in, BC's gap from the fewest and from the most levels
 with their 95% intervals, whether the intervals are apart (the few-level one above), the behaviour policy's
 gap on the few levels (the levels' own share), and the wall and CPU minutes. From the committed copies:
@@ -40,11 +41,23 @@ def load(path: Path) -> dict[str, Any]:
     return summary
 
 
+def bc_results(path: Path, summary: dict[str, Any]) -> dict[str, Path]:
+    """Each BC run's results.json beside a quickstart.json (level count -> file); none for a committed copy,
+    which has no plot to locate its run folder by."""
+    if "plot" not in summary:
+        return {}
+    root = Path(summary["plot"]).parent  # the recorded run folder; the file may have moved with its folder
+    found = {
+        n: path.parent / Path(run["results"]).relative_to(root)
+        for n, run in summary["runs"].items()
+        if "results" in run
+    }
+    return {n: f for n, f in found.items() if f.is_file()}
+
+
 def _seed_from_results(path: Path, summary: dict[str, Any]) -> int:
-    for run in summary["runs"].values():
-        results = path.parent / Path(run["results"]).relative_to(Path(summary["plot"]).parent)
-        if results.is_file():
-            return int(json.loads(results.read_text())["seed"])
+    for results in bc_results(path, summary).values():
+        return int(json.loads(results.read_text())["seed"])
     raise QuickstartRunsError(f"{path}: no seed recorded and no BC results.json beside it")
 
 
@@ -90,7 +103,9 @@ def main(argv: list[str] | None = None) -> None:
     names = [f"{s['precision']['resolved']}_seed{s['seed']}" for s in summaries]
     if len(set(names)) != len(names):
         parser.exit(2, f"{parser.prog}: error: two files for one precision and seed: {sorted(names)}\n")
-    for name, summary in zip(names, summaries):
+    for name, summary, path in zip(names, summaries, args.files):
+        for n, results in bc_results(path, summary).items():  # each run's own record: splits, trajectories
+            atomic_write_bytes(args.out / "runs" / f"{name}_levels{n}" / "results.json", results.read_bytes())
         copy = {k: v for k, v in summary.items() if k != "plot"}
         atomic_write_json(args.out / "runs" / f"{name}.json", copy)
     text = table(summaries)
