@@ -18,8 +18,9 @@ from tiny_runs import CONF_DIR, TINY, tiny_config
 
 from gendgrl import hardware
 from gendgrl.data.transfer import move_batch
+from gendgrl.hardware import resolve_run
 from gendgrl.online import ppo
-from gendgrl.train import ConfigError, resolve_hardware, train
+from gendgrl.train import ConfigError, train
 
 ROOT = Path(__file__).resolve().parents[1]
 GPU_VARIABLES = (
@@ -177,11 +178,11 @@ def test_batches_for_a_gpu_travel_through_pinned_memory(monkeypatch):
 
 def test_training_resolves_the_gpu_and_trainer_gpu_still_forces_it(tmp_path, monkeypatch):
     fake_gpu(monkeypatch)
-    accelerator, precision, _ = resolve_hardware(tiny_config(tmp_path))  # BC: bf16-validated
+    accelerator, precision, _ = resolve_run(tiny_config(tmp_path))  # BC: bf16-validated
     assert (accelerator.resolved, precision.resolved) == ("gpu", "bf16-mixed")
-    accelerator, precision, _ = resolve_hardware(tiny_config(tmp_path, "algo=cql", "trainer=gpu"))
+    accelerator, precision, _ = resolve_run(tiny_config(tmp_path, "algo=cql", "trainer=gpu"))
     assert (accelerator.requested, accelerator.resolved, precision.resolved) == ("gpu", "gpu", "32-true")
-    accelerator, _, _ = resolve_hardware(tiny_config(tmp_path, "trainer.accelerator=cpu"))
+    accelerator, _, _ = resolve_run(tiny_config(tmp_path, "trainer.accelerator=cpu"))
     assert accelerator.resolved == "cpu"
 
 
@@ -202,12 +203,12 @@ def test_the_readme_cluster_command_trains_on_the_gpu_its_jobs_are_given(tmp_pat
     monkeypatch.setenv("SLURM_GPUS_ON_NODE", str(cfg.hydra.launcher.gpus_per_node))  # what SLURM sets
     monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "0")
     fake_gpu(monkeypatch, capability=(8, 0), name="NVIDIA A100-SXM4-80GB")
-    accelerator, precision, _ = resolve_hardware(cfg)
+    accelerator, precision, _ = resolve_run(cfg)
     assert (accelerator.resolved, precision.resolved) == ("gpu", "bf16-mixed")
     assert "NVIDIA A100" in accelerator.reason
     no_gpu(monkeypatch)  # the same job where the cluster's python has the CPU-only wheel
     with pytest.raises(ConfigError, match="SLURM_GPUS_ON_NODE=1.*CPU-only build"):
-        resolve_hardware(cfg)
+        resolve_run(cfg)
 
 
 def test_ppo_and_collection_resolve_their_device_the_same_way(monkeypatch):

@@ -108,7 +108,7 @@ def test_bad_counts_fail_before_any_work(tmp_path, override, message):
 
 
 def test_a_removed_online_evaluation_callback_is_not_a_bad_count(tmp_path):
-    from gendgrl.runs import check_run_config
+    from gendgrl.config_checks import check_run_config
 
     check_run_config(tiny_config(tmp_path, "callbacks.online_evaluation=null"))
     assert not os.listdir(tmp_path)

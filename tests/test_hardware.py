@@ -15,7 +15,8 @@ from gendgrl import hardware
 from gendgrl.algos.base import keep_scores_fp32
 from gendgrl.algos.cql import CQL
 from gendgrl.data.transfer import move_batch
-from gendgrl.train import ConfigError, resolve_hardware, train
+from gendgrl.hardware import resolve_run
+from gendgrl.train import ConfigError, train
 
 AVX2_EPYC = hardware.CpuInfo("AMD EPYC 7763", "x86_64", "AVX2", True, False, False, False)
 AMX_XEON = hardware.CpuInfo("Intel Xeon Platinum 8480", "x86_64", "AVX512", True, True, True, True)
@@ -145,12 +146,12 @@ def test_the_same_config_resolves_to_bf16_on_an_amx_cpu_and_rejects_a_bad_precis
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # the CPU decides (GPUs: test_accelerator)
     for name in ("CUDA_VISIBLE_DEVICES", "SLURM_GPUS_ON_NODE", "SLURM_JOB_GPUS"):
         monkeypatch.delenv(name, raising=False)
-    _, precision, threads = resolve_hardware(tiny_config(tmp_path, "threads=null"))
+    _, precision, threads = resolve_run(tiny_config(tmp_path, "threads=null"))
     assert precision.resolved == "bf16-mixed" and threads.requested is None and threads.resolved >= 1
-    _, precision, _ = resolve_hardware(tiny_config(tmp_path, "algo=cql", "algo.bf16_validated=false"))
+    _, precision, _ = resolve_run(tiny_config(tmp_path, "algo=cql", "algo.bf16_validated=false"))
     assert precision.resolved == "32-true"
     with pytest.raises(ConfigError, match="unknown precision 'bf17'"):
-        resolve_hardware(tiny_config(tmp_path, "algo.precision=bf17"))
+        resolve_run(tiny_config(tmp_path, "algo.precision=bf17"))
 
 
 _BC_STEPS = """

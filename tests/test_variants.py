@@ -12,8 +12,9 @@ from hydra.errors import HydraException
 from omegaconf import OmegaConf
 from tiny_runs import CONF_DIR
 
+from gendgrl.config_checks import check_run_config
 from gendgrl.envs import procgen
-from gendgrl.runs import MAX_FOLDER_NAME, ConfigError, check_run_config, overrides_dirname
+from gendgrl.runs import MAX_FOLDER_NAME, ConfigError, overrides_dirname
 
 GAMES = ",".join(procgen.GAMES)
 CQL_A8 = "defaults:\n  - cql\n  - _self_\nname: cql_a8\nmodule:\n  alpha: 8.0\n"

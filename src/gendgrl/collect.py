@@ -29,9 +29,10 @@ from omegaconf import DictConfig, OmegaConf
 import gendgrl
 from gendgrl import config_schema, hardware
 from gendgrl.envs import procgen
+from gendgrl.errors import ConfigError
 from gendgrl.online import ppo
 from gendgrl.online.collect import collect_episodes
-from gendgrl.runs import ConfigError, remove_unstarted_run_folder
+from gendgrl.runs import remove_unstarted_run_folder
 from gendgrl.utils import atomic_write_json
 
 log = logging.getLogger(__name__)

@@ -1,9 +1,13 @@
-"""Config values that would otherwise fail late (a traceback after the run folder is written) or be ignored.
+"""Start-up step 1 (gendgrl.train): every check of a composed training config that needs no data, no hardware
+and no file, before anything is loaded or written. A bad value is a `ConfigError` (one line, exit 2).
 
-`gendgrl.train.validate` calls :func:`check_config_values` before anything is loaded or written, after the
-value table (gendgrl.config_schema: every value's type and range); a bad value is a `ConfigError` (one
-line, exit 2). Checked here:
+:func:`validate` runs, in order:
 
+* the value table (gendgrl.config_schema: every value's type and range, the level splits);
+* what needs the classes: the algorithm supports the env, the dataset is the env's, `dataset.batch_kind` is
+  the algorithm's, `final_eval.splits` are defined, WebShop's `env.search`/`env.tagger`;
+* what a run config cannot be: an experiment of another command, a variant with its base's name, unknown
+  preemption signals;
 * `algo.webshop_module.encoder_layers`: no more than the encoder has;
 * the keys under `algo`, so a typo in a `+` key is refused instead of ignored. The extension points, the
   keys that may be added with `+`, are:
@@ -14,10 +18,9 @@ line, exit 2). Checked here:
     and Hydra's instantiation keys (``_target_``, ``_convert_``, ...). A class of your own (``_target_``)
     brings its own parameters; one whose constructor takes ``**kwargs`` all the way up accepts any key.
 
-The batch size is checked against the data once it is loaded (:func:`check_batch_size`): larger than the
+Once the data is open (step 4), :func:`check_batch_size` compares the batch size with it: larger than the
 selected transitions, every batch is the whole selection; that is said in a warning (not an error: a small
-selection, e.g. one episode per level, may be meant). `ckpt_path=last` is resolved by
-:func:`last_checkpoint`, which names the file to pass when there is no usable `last.ckpt`.
+selection, e.g. one episode per level, may be meant).
 """
 
 from __future__ import annotations
@@ -25,13 +28,13 @@ from __future__ import annotations
 import difflib
 import inspect
 import logging
-import zipfile
-from pathlib import Path
 from typing import Any
 
+from hydra.utils import get_class
 from omegaconf import DictConfig, OmegaConf
 
-from gendgrl.runs import ConfigError
+from gendgrl import config_schema
+from gendgrl.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +53,102 @@ MODULE_KEYS = ("module", "webshop_module")
 HYDRA_KEYS = frozenset({"_target_", "_convert_", "_recursive_", "_partial_", "_args_"})
 
 
+def validate(cfg: DictConfig) -> type:
+    """Start-up step 1: everything that can be checked without data, hardware or files; returns the
+    algorithm's class."""
+    config_schema.check_values(cfg)  # every value's type and range, the level splits (one table)
+    if cfg.env.name == "webshop":  # env.search, env.tagger: before any catalogue is loaded
+        from gendgrl.envs.webshop.factory import WebShopConfigError, check_env
+
+        try:
+            check_env(cfg.env)
+        except WebShopConfigError as err:
+            raise ConfigError(str(err)) from err
+    algo_cls = get_class(module_config(cfg)._target_)
+    if cfg.env.name not in algo_cls.supported_envs:
+        raise ConfigError(
+            f"algorithm {cfg.algo.name!r} does not support env {cfg.env.name!r} "
+            f"(it supports: {', '.join(algo_cls.supported_envs)})"
+        )
+    webshop_data = str(cfg.dataset.get("_target_", "")).endswith(("webshop_data", "WebShopDataModule"))
+    if webshop_data != (cfg.env.name == "webshop"):
+        raise ConfigError(
+            f"dataset {cfg.dataset.name!r} is {'a' if webshop_data else 'not a'} WebShop dataset but env "
+            f"is {cfg.env.name!r}: pair env=webshop with dataset=webshop_*, Procgen datasets with env=procgen"
+        )
+    kind = cfg.dataset.get("batch_kind")
+    if kind is not None and kind != algo_cls.batch_kind:  # the algorithm's batches: not a user's choice
+        raise ConfigError(
+            f"dataset.batch_kind={kind!r}: must be null (train.py sets it from the algorithm: "
+            f"{cfg.algo.name} trains on {algo_cls.batch_kind}); leave it out"
+        )
+    for split in cfg.final_eval.splits:
+        if split not in cfg.env.splits:
+            raise ConfigError(f"final_eval.splits has {split!r}; env.splits defines {list(cfg.env.splits)}")
+    check_run_config(cfg)  # an experiment of another command, a variant's name, signals
+    check_config_values(cfg)  # typo'd keys under algo, encoder_layers against the encoder
+    return algo_cls
+
+
+def module_config(cfg: DictConfig) -> DictConfig:
+    """The algorithm's LightningModule config: `algo.module`, or on WebShop the text model's
+    `algo.webshop_module` (set by conf/algo_env/<algo>_webshop.yaml)."""
+    if cfg.env.name != "webshop":
+        return cfg.algo.module
+    # protocol=paper's WebShop values create algo.webshop_module for any algorithm: without a _target_ it
+    # is not a text model, and the algorithm has none
+    if cfg.algo.get("webshop_module") is None or "_target_" not in cfg.algo.webshop_module:
+        why = (
+            "its loss needs a fixed action space, and each WebShop state has its own action set"
+            if cfg.algo.name == "iql"
+            else "one WebShop state is up to 512 tokens, so a causal transformer's context cannot hold "
+            "several (state, action) pairs"
+        )
+        raise ConfigError(
+            f"algorithm {cfg.algo.name!r} does not support env 'webshop' (it supports: bc, bcq, cql); as in "
+            f"the paper it is left out: {why}"
+        )
+    return cfg.algo.webshop_module
+
+
+def check_run_config(cfg: DictConfig) -> None:
+    """What the value table cannot say: an experiment of another command, a
+    variant's name, the preemption signals."""
+    command = cfg.get("command")
+    if command and command != "gendgrl-train":  # e.g. conf/experiment/ppo_reference.yaml
+        experiment = OmegaConf.select(cfg, "report.experiment") or "<experiment>"
+        raise ConfigError(
+            f"experiment={experiment} is not trained offline: run it with `{command} -m "
+            f"+experiment={experiment}`"
+        )
+    check_algo_name(cfg)
+    from gendgrl.callbacks.preemption import parse_signals
+
+    try:
+        parse_signals(list(OmegaConf.select(cfg, "preemption.signals") or []))
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def check_algo_name(cfg: DictConfig) -> None:
+    """A variant file (conf/algo/<name>.yaml with ``defaults: [<base>, _self_]``) needs its own `name`:
+    with its base's, its runs would share the base's run folders and its rows in the report."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        choice = HydraConfig.get().runtime.choices.get("algo")
+    except ValueError:  # not under Hydra (tests, the API)
+        return
+    name = OmegaConf.select(cfg, "algo.name")
+    if choice and str(choice).rsplit("/", 1)[-1] != name:
+        raise ConfigError(
+            f"algo={choice}: its file sets name: {name!r}, another algorithm's name; a variant needs its "
+            f"own, e.g. `name: {str(choice).rsplit('/', 1)[-1]}` in algo/{choice}.yaml (below its defaults)"
+        )
+
+
 def check_config_values(cfg: DictConfig) -> None:
-    """Every check of this module that needs no data (see the module doc); the values' types and ranges
+    """The keys under `algo` and the encoder's layers (see the module doc); the values' types and ranges
     are gendgrl.config_schema's."""
     check_algo_keys(cfg)
     layers = OmegaConf.select(cfg, "algo.webshop_module.encoder_layers", default=None)
@@ -90,8 +187,6 @@ def constructor_parameters(cls: type) -> set[str] | None:
 
 def check_algo_keys(cfg: DictConfig) -> None:
     """Keys under `algo` that nothing reads (a typo'd `+algo.learning_rat=0.1`) are refused."""
-    from hydra.utils import get_class
-
     algo = cfg.get("algo")
     if algo is None:
         return
@@ -140,73 +235,3 @@ def check_batch_size(datamodule: Any, cfg: DictConfig) -> None:
             "batch is all %d of them; pass algo.batch_size=%d or less to draw minibatches",
             batch, available, getattr(datamodule, "store_dir", "the dataset"), available, available,
         )  # fmt: skip
-
-
-# ------------------------------------------------------------------------------------------ ckpt_path=last
-
-
-def _checkpoint_problem(path: Path) -> tuple[str | None, int | None]:
-    """(what is wrong with the checkpoint file, or None; the epoch it was saved at, when readable)."""
-    if not zipfile.is_zipfile(path):
-        return "not a complete checkpoint: truncated (a kill while it was written?) or not a torch file", None
-    import torch
-
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False, mmap=True)
-    except Exception as exc:
-        return f"cannot be read: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}", None
-    missing = [
-        k
-        for k in ("state_dict", "loops", "epoch", "global_step")
-        if not isinstance(state, dict) or k not in state
-    ]
-    if missing:
-        return f"not a training checkpoint (it lacks {missing})", None
-    return None, int(state["epoch"])
-
-
-def _newest_good(folder: Path, besides: Path) -> tuple[Path, int] | None:
-    candidates = [p for p in folder.glob("*.ckpt") if p != besides and not p.name.startswith(".")]
-    for path in sorted(candidates, key=lambda p: p.stat().st_mtime, reverse=True):
-        problem, epoch = _checkpoint_problem(path)
-        if problem is None:
-            return path, epoch
-    return None
-
-
-def last_checkpoint(folder: Path) -> str | None:
-    """What `ckpt_path=last` resumes in a run's `checkpoints/` folder: its `last.ckpt`, or None for a fresh
-    run. When there is no usable last.ckpt but other checkpoints, a ConfigError names the one to pass."""
-    last = folder / "last.ckpt"
-    instead = "start again: overwrite=true instead of ckpt_path=last"
-    if last.exists():
-        problem, _ = _checkpoint_problem(last)
-        if problem is None:
-            return str(last)
-        good = _newest_good(folder, last)
-        if good is None:
-            raise ConfigError(
-                f"ckpt_path=last: {last} is {problem}, and there is no other good checkpoint: {instead}"
-            )
-        raise ConfigError(
-            f"ckpt_path=last: {last} is {problem}; resume from the newest good checkpoint (saved at epoch "
-            f"{good[1]}) with ckpt_path={good[0]}, or {instead}"
-        )
-    # our own temporaries (`.last.ckpt.<pid>.tmp`) of a process killed mid-save: the run folder is claimed by
-    # this process (runs.claim_run_folder), so no other process is writing them
-    for stale in folder.glob(".last.ckpt.*.tmp"):
-        stale.unlink(missing_ok=True)
-    others = sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
-    if not others:
-        log.warning("ckpt_path=last but %s does not exist: starting from scratch", last)
-        return None
-    good = _newest_good(folder, last)
-    if good is None:
-        raise ConfigError(
-            f"ckpt_path=last: {folder} has no last.ckpt and no good checkpoint (it holds "
-            f"{', '.join(others[:5])}): {instead}"
-        )
-    raise ConfigError(
-        f"ckpt_path=last: {folder} has no last.ckpt, but a checkpoint saved at epoch {good[1]}: resume from "
-        f"it with ckpt_path={good[0]}, or {instead}"
-    )

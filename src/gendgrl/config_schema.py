@@ -1,10 +1,10 @@
 """Every user-settable value, declared once: its type and range (:data:`SCHEMA`), checked at start-up.
 
-`gendgrl-train` (:func:`gendgrl.train.validate`), `gendgrl-collect`, `gendgrl-ppo` and every multirun, the
-launchers' dry run included (:class:`CheckSweepValues`, a Hydra callback that runs before any store is
-prepared or job submitted), call :func:`check_values` on the composed config before any file is written. A
-bad value is a :class:`~gendgrl.runs.ConfigError` of one line, ``<key>=<value>: must be <range> (<what it
-is>)``; the entry points print it and exit 2.
+`gendgrl-train` (:func:`gendgrl.config_checks.validate`), `gendgrl-collect`, `gendgrl-ppo` and every
+multirun, the launchers' dry run included (:class:`CheckSweepValues`, a Hydra callback that runs before any
+store is prepared or job submitted), call :func:`check_values` on the composed config before any file is
+written. A bad value is a :class:`~gendgrl.errors.ConfigError` of one line, ``<key>=<value>: must be
+<range> (<what it is>)``; the entry points print it and exit 2.
 
 **Adding a key**: add one line to :data:`SCHEMA` (its dotted key, as in the composed config, and a rule:
 :func:`Int`, :func:`Float`, :func:`Choice`, :func:`Bool`, :func:`IntList`). A key that is absent from a
@@ -28,7 +28,7 @@ from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from gendgrl.runs import MAX_SEED, ConfigError
+from gendgrl.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +47,8 @@ EVAL_ACTION_SELECTION = ("auto", "algorithm", "greedy", "sample", "epsilon_greed
 # `final_eval.train_levels`: the levels the "train" split is evaluated on
 TRAIN_LEVELS = ("data", "split")
 SYNTHETIC_FRAMES = ("pattern", "random")
+# evaluation seeds are seed * 1000 + 17 + split index, and procgen's rand_seed is an int32
+MAX_SEED = (2**31 - 1 - 1017) // 1000
 MAX_LEVEL = 2**31 - 1  # procgen level seeds are int32 (gendgrl.envs.procgen.MAX_LEVEL)
 _ABSENT = object()
 _INTERVAL = re.compile(r"^\s*([\[(])\s*(-?inf|[-+0-9.e]+)\s*,\s*(-?inf|[-+0-9.e]+)\s*([\])])\s*$")

@@ -1,5 +1,6 @@
 """What this machine does well, decided once at start-up: the accelerator, the training precision and the
-torch thread count.
+torch thread count. Start-up step 2 of a training run (gendgrl.train) is :func:`resolve_run`: all three from
+the config, checked, with no file touched and nothing logged yet (the run folder is claimed after it).
 
     accelerator = resolve_accelerator("auto")  # "gpu" where torch sees one, else "cpu" (NoGpuError: asked
                                                # for a GPU, by the config or the scheduler, and none seen)
@@ -23,6 +24,9 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import NamedTuple
+
+from gendgrl.errors import ConfigError
 
 #: Lightning's precision values accepted by `algo.precision` / `trainer.precision`, plus "auto"
 PRECISIONS = ("auto", "32-true", "bf16-mixed", "16-mixed", "64-true", "bf16-true", "16-true")
@@ -465,6 +469,53 @@ def keep_freed_memory() -> str:
     if libc.mallopt(_M_MMAP_MAX, 0) != 1 or libc.mallopt(_M_TRIM_THRESHOLD, 1 << 30) != 1:
         return "malloc left as it is (mallopt refused)"
     return "glibc malloc keeps freed memory (no mmap per block, trim at 1 GiB): no page faults per step"
+
+
+# ------------------------------------------------------------------------------------------- a training run
+
+
+class RunHardware(NamedTuple):
+    """What a training run runs on: each choice as requested, resolved and why (results.json records it)."""
+
+    accelerator: AcceleratorChoice
+    precision: PrecisionChoice
+    threads: ThreadChoice
+
+    def record(self) -> dict:
+        return {
+            "accelerator": self.accelerator.to_dict(),
+            "precision": self.precision.to_dict(),
+            "threads": self.threads.to_dict(),
+            "cpu": cpu_info().summary(),  # every number names its CPU kind and precision
+        }
+
+    def describe(self) -> str:
+        a, p, t = self
+        return (
+            f"accelerator {a.resolved} (requested {a.requested}: {a.reason}); "
+            f"precision {p.resolved} (requested {p.requested}: {p.reason}); "
+            f"torch threads {t.resolved} ({t.reason}); OpenMP wait policy {omp_wait_policy()}"
+        )
+
+
+def resolve_run(cfg) -> RunHardware:
+    """Start-up step 2: `trainer.accelerator` (`auto` = a GPU where torch sees one), `trainer.precision`
+    (= `algo.precision`; `auto` = from the hardware) and `threads` (null = from the CPU affinity / cgroup
+    quota), resolved once. A bad value, or a job given GPUs that sees none, is a ConfigError."""
+    try:
+        accelerator = resolve_accelerator(str(cfg.trainer.accelerator))
+        precision = resolve_precision(
+            str(cfg.trainer.precision),
+            accelerator=accelerator.resolved,
+            bf16_validated=bool(cfg.algo.get("bf16_validated", False)),
+        )
+        threads = resolve_threads(cfg.get("threads"))
+    except NoGpuError as err:
+        raise ConfigError(str(err)) from err
+    except HardwareConfigError as err:
+        keys = "trainer.accelerator, trainer.precision / algo.precision, threads"
+        raise ConfigError(f"{err} ({keys})") from err
+    return RunHardware(accelerator, precision, threads)
 
 
 # ------------------------------------------------------------------------------------------------ reports

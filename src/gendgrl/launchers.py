@@ -198,7 +198,7 @@ class PlanningSweeper:
             super().validate_batch_is_legal(batch)  # type: ignore[misc]
             return
         from gendgrl import sweep_plan
-        from gendgrl.runs import ConfigError
+        from gendgrl.errors import ConfigError
 
         loader = self.hydra_context.config_loader  # type: ignore[attr-defined]
         try:

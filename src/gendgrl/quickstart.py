@@ -52,9 +52,9 @@ class QuickstartArgumentError(ValueError):
 
 def _errors() -> tuple[type[Exception], ...]:
     """What a bad argument raises (said in one line by main): ours, and the project's config errors."""
+    from gendgrl.errors import ConfigError
     from gendgrl.hardware import HardwareConfigError
     from gendgrl.online.ppo import CheckpointError
-    from gendgrl.runs import ConfigError
 
     return QuickstartArgumentError, FileNotFoundError, CheckpointError, ConfigError, HardwareConfigError
 

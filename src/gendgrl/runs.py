@@ -1,8 +1,12 @@
-"""A training run's folder and the checks before a run starts: bad values fail here, before any work.
+"""A training run's folder: start-up step 3 (gendgrl.train), after the values and the hardware are checked.
 
-`gendgrl.train` calls these; they hold no training logic. The run folder (``paths.output_dir``) holds
-``results.json``, ``config_resolved.yaml``, ``checkpoints/``, ``tensorboard/`` and Hydra's ``.hydra/`` and
-``train.log``; ``overwrite=true`` removes the first four (the current run's Hydra files stay).
+:func:`prepare_run_folder` claims the folder for this process, applies ``overwrite=true``, finds a finished
+run and the checkpoint to resume; later, the store a run trains on is recorded here (``store.json`` and every
+checkpoint). Nothing here holds training logic, and nothing imports the steps above it.
+
+The run folder (``paths.output_dir``) holds ``results.json``, ``config_resolved.yaml``, ``checkpoints/``,
+``tensorboard/`` and Hydra's ``.hydra/`` and ``train.log``; ``overwrite=true`` removes the first four (the
+current run's Hydra files stay).
 
 Run folders are named by what the run is (conf/hydra/default.yaml): game, dataset, algorithm (or variant),
 then the overrides that set anything else (`overrides_dirname`, the `gendgrl_overrides` resolver), then the
@@ -22,20 +26,17 @@ import shlex
 import shutil
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from omegaconf import DictConfig, OmegaConf
 
+from gendgrl.errors import ConfigError
+
+__all__ = ["ConfigError", "RunFolderBusy", "RunStart", "prepare_run_folder"]  # ConfigError: where it was
 log = logging.getLogger(__name__)
 # what a previous run left that a fresh run must not mix with its own (TensorBoard appends event files)
 RUN_ARTIFACTS = ("results.json", "config_resolved.yaml", "checkpoints", "tensorboard", "store.json")
 STORE_RECORD = "store.json"  # the store a run trains on: a resumed run must train on the same one
-# evaluation seeds are seed * 1000 + 17 + split index, and procgen's rand_seed is an int32
-MAX_SEED = (2**31 - 1 - 1017) // 1000
-
-
-class ConfigError(ValueError):
-    """A bad configuration value; the message names it and says what to pass instead."""
 
 
 class RunFolderBusy(ConfigError):
@@ -142,42 +143,6 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (ConfigError, DatasetNotFoundError, EpisodeError, SelectionError, StoreError, NonFiniteLossError)
 
 
-def check_run_config(cfg: DictConfig) -> None:
-    """What the value table (gendgrl.config_schema) cannot say: an experiment of another command, a
-    variant's name, the preemption signals."""
-    command = cfg.get("command")
-    if command and command != "gendgrl-train":  # e.g. conf/experiment/ppo_reference.yaml
-        experiment = OmegaConf.select(cfg, "report.experiment") or "<experiment>"
-        raise ConfigError(
-            f"experiment={experiment} is not trained offline: run it with `{command} -m "
-            f"+experiment={experiment}`"
-        )
-    check_algo_name(cfg)
-    from gendgrl.callbacks.preemption import parse_signals
-
-    try:
-        parse_signals(list(OmegaConf.select(cfg, "preemption.signals") or []))
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def check_algo_name(cfg: DictConfig) -> None:
-    """A variant file (conf/algo/<name>.yaml with ``defaults: [<base>, _self_]``) needs its own `name`:
-    with its base's, its runs would share the base's run folders and its rows in the report."""
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        choice = HydraConfig.get().runtime.choices.get("algo")
-    except ValueError:  # not under Hydra (tests, the API)
-        return
-    name = OmegaConf.select(cfg, "algo.name")
-    if choice and str(choice).rsplit("/", 1)[-1] != name:
-        raise ConfigError(
-            f"algo={choice}: its file sets name: {name!r}, another algorithm's name; a variant needs its "
-            f"own, e.g. `name: {str(choice).rsplit('/', 1)[-1]}` in algo/{choice}.yaml (below its defaults)"
-        )
-
-
 def check_checkpoint(path: str | Path) -> str:
     """`path` must be a checkpoint written by a training run (Lightning's zip with loops and weights)."""
     path = Path(path)
@@ -218,6 +183,118 @@ def check_checkpoint_fits(path: str | Path, module: Any) -> None:
             f"algorithm or architecture than {type(module).__name__}; pass a checkpoint of this algorithm, "
             "or no ckpt_path"
         )
+
+
+# ------------------------------------------------------------------------------------------ start-up step 3
+
+
+class RunStart(NamedTuple):
+    """What start-up step 3 found in the run folder: the checkpoint to resume (None: a fresh run) and, for a
+    finished run resumed with ckpt_path=last, its results (nothing is trained again)."""
+
+    ckpt_path: str | None
+    finished: dict | None = None
+
+
+def prepare_run_folder(cfg: DictConfig, out: Path) -> RunStart:
+    """Claim `out` for this process (before anything is removed or logged), apply ``overwrite=true``, and
+    decide what the run does: return a finished run's results, resume a checkpoint, or start fresh. A folder
+    that holds another run's results or checkpoints without ``ckpt_path``/``overwrite`` is refused."""
+    # one process per run folder, before overwrite may remove anything and before this process logs a line
+    # (a refused second run writes nothing into the live run's train.log)
+    claim_run_folder(out)
+    overwrite = bool(cfg.get("overwrite", False))
+    results_path = out / "results.json"
+    if overwrite:
+        if cfg.ckpt_path is not None:
+            raise ConfigError("overwrite=true starts the run again, ckpt_path resumes one: pass only one")
+        clean_run_folder(out)  # old checkpoints, TensorBoard events and results go
+    if results_path.exists():
+        if cfg.ckpt_path == "last":
+            log.info("%s exists: the run is complete", results_path)
+            return RunStart(None, json.loads(results_path.read_text()))
+        raise ConfigError(
+            f"{out} already holds a finished run (results.json). Use another seed or output folder, "
+            "or pass overwrite=true to train it again."
+        )
+    if cfg.ckpt_path is None:
+        checkpoints = out / "checkpoints"
+        if checkpoints.is_dir() and any(checkpoints.iterdir()):
+            raise ConfigError(
+                f"{out}/checkpoints already has checkpoints: pass ckpt_path=last to resume, "
+                "or overwrite=true to start again"
+            )
+        return RunStart(None)
+    if cfg.ckpt_path == "last":  # no usable last.ckpt but other checkpoints: names the one to pass
+        return RunStart(last_checkpoint(out / "checkpoints"))
+    return RunStart(check_checkpoint(cfg.ckpt_path))
+
+
+def _checkpoint_problem(path: Path) -> tuple[str | None, int | None]:
+    """(what is wrong with the checkpoint file, or None; the epoch it was saved at, when readable)."""
+    if not zipfile.is_zipfile(path):
+        return "not a complete checkpoint: truncated (a kill while it was written?) or not a torch file", None
+    import torch
+
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False, mmap=True)
+    except Exception as exc:
+        return f"cannot be read: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}", None
+    missing = [
+        k
+        for k in ("state_dict", "loops", "epoch", "global_step")
+        if not isinstance(state, dict) or k not in state
+    ]
+    if missing:
+        return f"not a training checkpoint (it lacks {missing})", None
+    return None, int(state["epoch"])
+
+
+def _newest_good(folder: Path, besides: Path) -> tuple[Path, int] | None:
+    candidates = [p for p in folder.glob("*.ckpt") if p != besides and not p.name.startswith(".")]
+    for path in sorted(candidates, key=lambda p: p.stat().st_mtime, reverse=True):
+        problem, epoch = _checkpoint_problem(path)
+        if problem is None:
+            return path, epoch
+    return None
+
+
+def last_checkpoint(folder: Path) -> str | None:
+    """What `ckpt_path=last` resumes in a run's `checkpoints/` folder: its `last.ckpt`, or None for a fresh
+    run. When there is no usable last.ckpt but other checkpoints, a ConfigError names the one to pass."""
+    last = folder / "last.ckpt"
+    instead = "start again: overwrite=true instead of ckpt_path=last"
+    if last.exists():
+        problem, _ = _checkpoint_problem(last)
+        if problem is None:
+            return str(last)
+        good = _newest_good(folder, last)
+        if good is None:
+            raise ConfigError(
+                f"ckpt_path=last: {last} is {problem}, and there is no other good checkpoint: {instead}"
+            )
+        raise ConfigError(
+            f"ckpt_path=last: {last} is {problem}; resume from the newest good checkpoint (saved at epoch "
+            f"{good[1]}) with ckpt_path={good[0]}, or {instead}"
+        )
+    # our own temporaries (`.last.ckpt.<pid>.tmp`) of a process killed mid-save: the run folder is claimed by
+    # this process (runs.claim_run_folder), so no other process is writing them
+    for stale in folder.glob(".last.ckpt.*.tmp"):
+        stale.unlink(missing_ok=True)
+    others = sorted(p.name for p in folder.iterdir()) if folder.is_dir() else []
+    if not others:
+        log.warning("ckpt_path=last but %s does not exist: starting from scratch", last)
+        return None
+    good = _newest_good(folder, last)
+    if good is None:
+        raise ConfigError(
+            f"ckpt_path=last: {folder} has no last.ckpt and no good checkpoint (it holds "
+            f"{', '.join(others[:5])}): {instead}"
+        )
+    raise ConfigError(
+        f"ckpt_path=last: {folder} has no last.ckpt, but a checkpoint saved at epoch {good[1]}: resume from "
+        f"it with ckpt_path={good[0]}, or {instead}"
+    )
 
 
 _claimed: dict[str, int] = {}  # run folder -> the descriptor holding its lock, for this process's life

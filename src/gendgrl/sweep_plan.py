@@ -5,7 +5,7 @@ its plan prints. Neither question needs every job:
 
 - **Values** (:func:`covering_jobs`, :func:`check_swept_values`): the jobs that together hold every distinct
   swept value (each `key=value` of the grid at least once: for a grid, as many jobs as its longest list) are
-  composed and checked by :func:`validate_composed` (train.py's `validate`, for training sweeps).
+  composed and checked by :func:`validate_composed` (`gendgrl.config_checks.validate`, for training sweeps).
 - **GPU-hours** (:func:`estimate_gpu_hours`): a run's training time is samples per epoch x epochs / the
   samples per second its algorithm reached on the GPU kind (benchmarks/bench_gpu.py's committed result,
   benchmarks/results/gpu.json). Only the overrides that can change those numbers (config groups, `dataset.*`,
@@ -67,10 +67,10 @@ def covering_jobs(jobs: Sequence[Sequence[str]]) -> list[list[str]]:
 
 def validate_composed(cfg: Any) -> None:
     """Checks one composed job config before anything is submitted: the values train.py checks at start-up
-    (gendgrl.train.validate, which runs gendgrl.config_checks), for training sweeps."""
+    (gendgrl.config_checks.validate), for training sweeps."""
     if cfg.hydra.job.config_name != "train":  # PPO and collection sweeps check their values in their job
         return
-    from gendgrl.train import validate
+    from gendgrl.config_checks import validate
 
     validate(cfg)
 
@@ -78,7 +78,7 @@ def validate_composed(cfg: Any) -> None:
 def check_swept_values(config: Any, config_loader: Any, jobs: Sequence[Sequence[str]]) -> int:
     """Compose and validate the jobs of :func:`covering_jobs`: every distinct swept value is composed and
     checked at least once. Returns how many configs were composed. A bad value raises, naming its job."""
-    from gendgrl.runs import ConfigError
+    from gendgrl.errors import ConfigError
 
     chosen = covering_jobs(jobs)
     for overrides in chosen:

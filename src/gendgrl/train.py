@@ -6,17 +6,18 @@ gendgrl-train algo=bc dataset=synthetic trainer.max_epochs=2
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import hydra
-from hydra.utils import get_class, instantiate
+from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 import gendgrl
-from gendgrl import config_checks, config_schema, hardware, quiet, runs
+from gendgrl import config_checks, hardware, quiet, runs
+from gendgrl.config_checks import module_config, validate
+from gendgrl.errors import ConfigError
 from gendgrl.evaluation import (
     EvaluationPlanError,
     apply_action_selection,
@@ -25,7 +26,6 @@ from gendgrl.evaluation import (
     generalization_gap,
     print_summary,
 )
-from gendgrl.runs import ConfigError
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path, seed_everything
 
 # torch and Lightning are imported inside train() and main(), once a run starts: `--help`, `--cfg` and
@@ -37,132 +37,68 @@ log = logging.getLogger(__name__)
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
 
-def validate(cfg: DictConfig) -> type:
-    """Everything that can be checked without loading data; returns the algorithm class."""
-    config_schema.check_values(cfg)  # every value's type and range, the level splits (one table)
-    if cfg.env.name == "webshop":  # env.search, env.tagger: before any catalogue is loaded
-        from gendgrl.envs.webshop.factory import WebShopConfigError, check_env
-
-        try:
-            check_env(cfg.env)
-        except WebShopConfigError as err:
-            raise ConfigError(str(err)) from err
-    algo_cls = get_class(module_config(cfg)._target_)
-    if cfg.env.name not in algo_cls.supported_envs:
-        raise ConfigError(
-            f"algorithm {cfg.algo.name!r} does not support env {cfg.env.name!r} "
-            f"(it supports: {', '.join(algo_cls.supported_envs)})"
-        )
-    webshop_data = str(cfg.dataset.get("_target_", "")).endswith(("webshop_data", "WebShopDataModule"))
-    if webshop_data != (cfg.env.name == "webshop"):
-        raise ConfigError(
-            f"dataset {cfg.dataset.name!r} is {'a' if webshop_data else 'not a'} WebShop dataset but env "
-            f"is {cfg.env.name!r}: pair env=webshop with dataset=webshop_*, Procgen datasets with env=procgen"
-        )
-    kind = cfg.dataset.get("batch_kind")
-    if kind is not None and kind != algo_cls.batch_kind:  # the algorithm's batches: not a user's choice
-        raise ConfigError(
-            f"dataset.batch_kind={kind!r}: must be null (train.py sets it from the algorithm: "
-            f"{cfg.algo.name} trains on {algo_cls.batch_kind}); leave it out"
-        )
-    for split in cfg.final_eval.splits:
-        if split not in cfg.env.splits:
-            raise ConfigError(f"final_eval.splits has {split!r}; env.splits defines {list(cfg.env.splits)}")
-    runs.check_run_config(cfg)  # an experiment of another command, a variant's name, signals
-    config_checks.check_config_values(cfg)  # typo'd keys under algo, encoder_layers against the encoder
-    return algo_cls
-
-
-def module_config(cfg: DictConfig) -> DictConfig:
-    """The algorithm's LightningModule config: `algo.module`, or on WebShop the text model's
-    `algo.webshop_module` (set by conf/algo_env/<algo>_webshop.yaml)."""
-    if cfg.env.name != "webshop":
-        return cfg.algo.module
-    # protocol=paper's WebShop values create algo.webshop_module for any algorithm: without a _target_ it
-    # is not a text model, and the algorithm has none
-    if cfg.algo.get("webshop_module") is None or "_target_" not in cfg.algo.webshop_module:
-        why = (
-            "its loss needs a fixed action space, and each WebShop state has its own action set"
-            if cfg.algo.name == "iql"
-            else "one WebShop state is up to 512 tokens, so a causal transformer's context cannot hold "
-            "several (state, action) pairs"
-        )
-        raise ConfigError(
-            f"algorithm {cfg.algo.name!r} does not support env 'webshop' (it supports: bc, bcq, cql); as in "
-            f"the paper it is left out: {why}"
-        )
-    return cfg.algo.webshop_module
-
-
-def _resume_path(cfg: DictConfig, out: Path) -> str | None:
-    if cfg.ckpt_path is None:
-        return None
-    if cfg.ckpt_path == "last":  # no usable last.ckpt but other checkpoints: names the one to pass
-        return config_checks.last_checkpoint(out / "checkpoints")
-    return runs.check_checkpoint(cfg.ckpt_path)
-
-
 def train(cfg: DictConfig) -> dict[str, Any]:
-    import torch
-
+    """Start-up in one pass (each step done before the next begins; nothing is written before step 3),
+    then training, checkpoint selection, the final evaluation and results.json."""
     from gendgrl.callbacks import preemption  # imports Lightning
-    from gendgrl.callbacks.finite_loss import LossGrowth
 
     quiet.lightning_logs_once()  # Lightning came after Hydra's logging: its lines print once, in train.log
-    algo_cls = validate(cfg)
+    algo_cls = validate(cfg)  # 1. values: the table, then what needs the classes (gendgrl.config_checks)
+    machine = hardware.resolve_run(cfg)  # 2. accelerator, precision, threads (gendgrl.hardware)
     out = Path(cfg.paths.output_dir)
-    # one process per run folder, before overwrite may remove anything and before this process logs a line
-    # (a refused second run writes nothing into the live run's train.log)
-    runs.claim_run_folder(out)
-    accelerator, precision, threads = resolve_hardware(cfg)  # before any data is loaded: a bad value fails
-    results_path = out / "results.json"
-    if cfg.get("overwrite", False):
-        if cfg.ckpt_path is not None:
-            raise ConfigError("overwrite=true starts the run again, ckpt_path resumes one: pass only one")
-        runs.clean_run_folder(out)  # old checkpoints, TensorBoard events and results go
-    if results_path.exists():
-        if cfg.ckpt_path == "last":
-            log.info("%s exists: the run is complete", results_path)
-            return json.loads(results_path.read_text())
-        if not cfg.get("overwrite", False):
-            raise ConfigError(
-                f"{out} already holds a finished run (results.json). Use another seed or output folder, "
-                "or pass overwrite=true to train it again."
-            )
-    ckpt_path = _resume_path(cfg, out)
-    if ckpt_path is None and (out / "checkpoints").is_dir() and any((out / "checkpoints").iterdir()):
-        if not cfg.get("overwrite", False):
-            raise ConfigError(
-                f"{out}/checkpoints already has checkpoints: pass ckpt_path=last to resume, "
-                "or overwrite=true to start again"
-            )
+    start = runs.prepare_run_folder(cfg, out)  # 3. claim the folder; overwrite, finished or resume (runs)
+    if start.finished is not None:
+        return start.finished
+    _log(machine.describe())
+    datamodule, plan, store_record = _open_data(cfg, algo_cls, out, start.ckpt_path)  # 4. build
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out / "config_resolved.yaml", OmegaConf.to_yaml(cfg, resolve=True).encode())
+    hardware.apply_threads(machine.threads)
+    if machine.accelerator.resolved == "cpu":  # activations live in host memory: reuse its pages
+        log.info("%s", hardware.keep_freed_memory())
+    seed_everything(cfg.seed)
+    module = _build_module(cfg, datamodule, plan, start.ckpt_path)
+    trainer, loggers = _build_trainer(cfg, out, machine, store_record)
 
+    preemption.fit(trainer, module, datamodule=datamodule, ckpt_path=start.ckpt_path)  # Preempted on a signal
+
+    results = _final_evaluation(cfg, out, machine, module, datamodule, trainer, plan)
+    atomic_write_json(out / "results.json", results)
+    for lg in loggers:
+        splits = results["splits"]
+        lg.log_metrics({f"final/{k}/return": v["mean"] for k, v in splits.items()}, step=trainer.global_step)
+        lg.finalize("success")
+    print_summary(results)
+    return results
+
+
+def _open_data(
+    cfg: DictConfig, algo_cls: type, out: Path, ckpt_path: str | None
+) -> tuple[Any, dict | None, dict | None]:
+    """The DataModule with its store open and checked against the run (Procgen: the store's game, the store
+    a resumed run trained on), the evaluation plan (Procgen: the action rule and the train split's levels)
+    and the store's record for every checkpoint."""
     with open_dict(cfg):  # config_resolved.yaml records the batches the run trains on
         cfg.dataset.batch_kind = algo_cls.batch_kind
     datamodule = instantiate(cfg.dataset, _convert_="all")
     datamodule.check_available()  # before the model, the env or any data
-    plan = None  # how the run evaluates (Procgen): the action rule and the train split's levels
-    store_record = None  # the store's identity, written into every checkpoint
-    if cfg.env.name == "procgen":
-        runs.check_resume_recipe(out, ckpt_path, datamodule)  # before a rebuild could replace the store
-        datamodule.setup()  # converts a raw folder on first use; the store's game must be env.game
-        runs.check_store_game(datamodule, cfg)
-        store_record = runs.check_same_store(out, datamodule, ckpt_path)  # or records it
-        config_checks.check_batch_size(datamodule, cfg)  # a warning when a batch is the whole selection
-        data_levels = [int(level) for level in datamodule.statistics()["per_level"]]
-        try:
-            plan = evaluation_plan(cfg, module_config(cfg).get("action_selection"), data_levels)
-        except EvaluationPlanError as err:
-            raise ConfigError(str(err)) from None
-        log.info("evaluation: actions by %s (%s)", plan["action_selection"], plan["action_selection_reason"])
+    if cfg.env.name != "procgen":
+        return datamodule, None, None
+    runs.check_resume_recipe(out, ckpt_path, datamodule)  # before a rebuild could replace the store
+    datamodule.setup()  # converts a raw folder on first use; the store's game must be env.game
+    runs.check_store_game(datamodule, cfg)
+    store_record = runs.check_same_store(out, datamodule, ckpt_path)  # or records it
+    config_checks.check_batch_size(datamodule, cfg)  # a warning when a batch is the whole selection
+    data_levels = [int(level) for level in datamodule.statistics()["per_level"]]
+    try:
+        plan = evaluation_plan(cfg, module_config(cfg).get("action_selection"), data_levels)
+    except EvaluationPlanError as err:
+        raise ConfigError(str(err)) from None
+    log.info("evaluation: actions by %s (%s)", plan["action_selection"], plan["action_selection_reason"])
+    return datamodule, plan, store_record
 
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(out / "config_resolved.yaml", OmegaConf.to_yaml(cfg, resolve=True).encode())
-    hardware.apply_threads(threads)
-    if accelerator.resolved == "cpu":  # activations live in host memory: reuse its pages step after step
-        log.info("%s", hardware.keep_freed_memory())
-    seed_everything(cfg.seed)
 
+def _build_module(cfg: DictConfig, datamodule: Any, plan: dict | None, ckpt_path: str | None) -> Any:
     module = instantiate(module_config(cfg), _convert_="all")
     if plan is not None:
         apply_action_selection(module, plan)  # validation and the final splits alike
@@ -171,6 +107,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         module.configure_from_data(datamodule)
     if ckpt_path is not None:  # before the trainer and loggers write anything
         runs.check_checkpoint_fits(ckpt_path, module)
+    return module
+
+
+def _build_trainer(
+    cfg: DictConfig, out: Path, machine: hardware.RunHardware, store_record: dict | None
+) -> tuple[L.Trainer, list]:
     loggers = [instantiate(lg, _convert_="all") for lg in cfg.logger.values() if lg is not None]
     callbacks = [
         instantiate(c, _convert_="all")
@@ -182,17 +124,32 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     callbacks += runs.training_callbacks(cfg, out, store_record)
     trainer: L.Trainer = instantiate(
         cfg.trainer,
-        accelerator=accelerator.resolved,
-        precision=precision.resolved,
+        accelerator=machine.accelerator.resolved,
+        precision=machine.precision.resolved,
         callbacks=callbacks,
         logger=loggers or False,
         _convert_="all",
     )
     for lg in loggers:
-        resolved = {"resolved": _hardware_record(accelerator, precision, threads)}  # what auto / null became
+        resolved = {"resolved": machine.record()}  # what auto / null became
         lg.log_hyperparams(_flat({**OmegaConf.to_container(cfg, resolve=True), **resolved}))
+    return trainer, loggers
 
-    preemption.fit(trainer, module, datamodule=datamodule, ckpt_path=ckpt_path)  # Preempted on a signal
+
+def _final_evaluation(
+    cfg: DictConfig,
+    out: Path,
+    machine: hardware.RunHardware,
+    module: Any,
+    datamodule: Any,
+    trainer: L.Trainer,
+    plan: dict | None,
+) -> dict[str, Any]:
+    """Load the selected checkpoint, evaluate it on `final_eval.splits`; the run's results.json record."""
+    import torch
+
+    from gendgrl.callbacks import preemption
+    from gendgrl.callbacks.finite_loss import LossGrowth
 
     checkpoint = trainer.checkpoint_callback  # the first ModelCheckpoint: best by val/return
     last = out / "checkpoints" / "last.ckpt"
@@ -200,7 +157,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if not chosen:
         log.warning("no best checkpoint (validation never ran?): evaluating %s", last)
         chosen = str(last)
-    module.to(accelerator.device)  # Lightning's teardown moved it to the CPU: evaluate on the device
+    module.to(machine.accelerator.device)  # Lightning's teardown moved it to the CPU: evaluate on the device
     state = torch.load(chosen, map_location=module.device, weights_only=False)
     module.load_state_dict(state["state_dict"])
     signals = list(cfg.get("preemption", {}).get("signals", preemption.DEFAULT_SIGNALS) or [])
@@ -209,8 +166,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         splits = evaluate_splits(
             module, cfg, list(cfg.final_eval.splits), cfg.final_eval.episodes, train_levels=train_levels
         )
-
-    results = {
+    loss_growth = next(c for c in trainer.callbacks if isinstance(c, LossGrowth))
+    return {
         "schema_version": 1,
         "package_version": gendgrl.__version__,
         "algo": cfg.algo.name,
@@ -231,64 +188,20 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             "global_step": int(state.get("global_step", -1)),
             "val_return": _float_or_none(checkpoint.best_model_score),
         },
-        **_hardware_record(accelerator, precision, threads),
+        **machine.record(),
         "epochs_trained": trainer.current_epoch,
         "stopped_early": bool(getattr(trainer.early_stopping_callback, "stopped_epoch", 0)),
-        "loss_growth": next(c.record() for c in callbacks if isinstance(c, LossGrowth)),
+        "loss_growth": loss_growth.record(),
         **({"evaluation": plan} if plan is not None else {}),
         "splits": splits,
         "generalization_gap": generalization_gap(splits),
     }
-    atomic_write_json(results_path, results)
-    for lg in loggers:
-        lg.log_metrics({f"final/{k}/return": v["mean"] for k, v in splits.items()}, step=trainer.global_step)
-        lg.finalize("success")
-    print_summary(results)
-    return results
 
 
-def resolve_hardware(
-    cfg: DictConfig,
-) -> tuple[hardware.AcceleratorChoice, hardware.PrecisionChoice, hardware.ThreadChoice]:
-    """`trainer.accelerator` (`auto` = a GPU where torch sees one), `trainer.precision` (= `algo.precision`;
-    `auto` = from the hardware) and `threads` (null = from the CPU affinity / cgroup quota), resolved once;
-    all are logged and recorded in results.json. A job given GPUs that sees none fails here (NoGpuError)."""
-    try:
-        accelerator = hardware.resolve_accelerator(str(cfg.trainer.accelerator))
-        precision = hardware.resolve_precision(
-            str(cfg.trainer.precision),
-            accelerator=accelerator.resolved,
-            bf16_validated=bool(cfg.algo.get("bf16_validated", False)),
-        )
-        threads = hardware.resolve_threads(cfg.get("threads"))
-    except hardware.HardwareConfigError as err:
-        if isinstance(err, hardware.NoGpuError):
-            raise ConfigError(str(err)) from err
-        keys = "trainer.accelerator, trainer.precision / algo.precision, threads"
-        raise ConfigError(f"{err} ({keys})") from err
-    message = (
-        f"accelerator {accelerator.resolved} (requested {accelerator.requested}: {accelerator.reason}); "
-        f"precision {precision.resolved} (requested {precision.requested}: {precision.reason}); "
-        f"torch threads {threads.resolved} ({threads.reason}); "
-        f"OpenMP wait policy {hardware.omp_wait_policy()}"
-    )
+def _log(message: str) -> None:
     log.info(message)
     if not logging.getLogger().handlers:  # train() called without Hydra's logging (the quickstart, tests)
         print(message, flush=True)
-    return accelerator, precision, threads
-
-
-def _hardware_record(
-    accelerator: hardware.AcceleratorChoice,
-    precision: hardware.PrecisionChoice,
-    threads: hardware.ThreadChoice,
-) -> dict[str, Any]:
-    return {
-        "accelerator": accelerator.to_dict(),
-        "precision": precision.to_dict(),
-        "threads": threads.to_dict(),
-        "cpu": hardware.cpu_info().summary(),  # every number names its CPU kind and precision
-    }
 
 
 def _env_record(cfg: DictConfig) -> dict[str, Any]:

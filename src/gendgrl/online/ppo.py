@@ -32,6 +32,7 @@ from torch.distributions import Categorical
 import gendgrl
 from gendgrl import config_schema, hardware
 from gendgrl.envs import procgen
+from gendgrl.errors import ConfigError
 from gendgrl.evaluation import evaluate_splits, generalization_gap, print_summary
 from gendgrl.models.impala import (
     LEGACY_RESIDUAL_BLOCK,
@@ -40,7 +41,7 @@ from gendgrl.models.impala import (
     frames_to_float,
     linear_head,
 )
-from gendgrl.runs import ConfigError, remove_unstarted_run_folder
+from gendgrl.runs import remove_unstarted_run_folder
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, seed_everything
 
 log = logging.getLogger(__name__)
