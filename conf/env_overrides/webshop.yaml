@@ -13,6 +13,7 @@ callbacks:
     goals: ${env.val_goals}
     seed: ${seed}
     every_n_epochs: 1
+    curve_path: ${paths.output_dir}/curve.json  # every evaluation: updates, score, held-out accuracy
 trainer:
   accumulate_grad_batches: 32  # the original steps the optimizer every 32 batches of 1
 final_eval:

@@ -189,3 +189,55 @@ def test_bc_logs_choice_accuracy_per_step_kind_on_training_and_held_out_demonstr
         assert logged[f"{prefix}/steps_buy"] >= 3
     assert logged["val/steps_product"] + logged["val/steps_buy"] <= len(data.validation_transitions)
     assert 0.0 <= logged["val/accuracy"] <= 1.0
+
+
+def test_a_webshop_run_writes_its_learning_curve_with_held_out_accuracy_per_step_kind(tmp_path, catalogue_1k):
+    cfg = webshop_config(tmp_path, catalogue_1k, "dataset=webshop_reader", "dataset.generate.episodes=6",
+                         "dataset.generate.validation_episodes=3", "algo.batch_size=4",
+                         "trainer.max_epochs=2", "dataset.steps_per_epoch=2", "env.val_goals=3",
+                         "env.eval_goals=1", "env.step_limit=6", "final_eval.splits=[test]",
+                         "callbacks.early_stopping=null")  # fmt: skip
+    results = train(cfg)
+    curve = json.loads((tmp_path / "bc" / "curve.json").read_text())
+    points = curve["points"]
+    assert [p["epoch"] for p in points] == [0, 1] and [p["updates"] for p in points] == [2, 4]
+    for point in points:
+        assert len(point["returns"]) == 3 == len(point["goal_indices"])  # one episode per validation goal
+        assert point["return"] == pytest.approx(sum(point["returns"]) / 3)
+        held_out = point["held_out_accuracy"]
+        assert held_out["steps_product"] >= 3 and 0.0 <= held_out["accuracy_product"] <= 1.0
+    # the chosen checkpoint's validation score is the curve's best point
+    assert results["checkpoint"]["val_return"] == pytest.approx(max(p["return"] for p in points))
+
+
+def test_the_curve_reading_held_out_accuracy_first_leaves_the_training_counts_alone(tmp_path, catalogue_1k):
+    import lightning as L
+    from hydra.utils import instantiate
+
+    from gendgrl.algos.webshop import WebShopBC
+
+    cfg = webshop_config(tmp_path, catalogue_1k, "dataset=webshop_reader", "dataset.generate.episodes=6",
+                         "dataset.generate.validation_episodes=3", "algo.batch_size=4")  # fmt: skip
+    logged = []
+    for read_first in (False, True):
+        data = instantiate(cfg.dataset, _convert_="all")
+        data.setup()
+
+        class ReadsHeldOutFirst(L.Callback):  # as the WebShop evaluation's curve does, before the module
+            def __init__(self, active):
+                self.active = active
+
+            def on_train_epoch_end(self, trainer, pl_module):
+                if self.active:
+                    pl_module.held_out_accuracies()
+
+        torch.manual_seed(0)
+        module = WebShopBC(encoder="tiny", lr=1e-3)
+        trainer = L.Trainer(max_epochs=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                            enable_model_summary=False, accelerator="cpu", deterministic=True,
+                            callbacks=[ReadsHeldOutFirst(read_first)])  # fmt: skip
+        trainer.fit(module, datamodule=data)
+        logged.append(
+            {k: float(v) for k, v in trainer.callback_metrics.items() if "accuracy" in k or "steps" in k}
+        )
+    assert logged[0] == logged[1] and logged[0]["train/steps_product"] > 0

@@ -249,10 +249,16 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
     @torch.no_grad()
     def held_out_accuracies(self) -> dict[str, float]:
         """The same accuracies on the data module's held-out demonstrations (episodes on validation goals,
-        never trained on), in eval mode; {} when it has none."""
+        never trained on), in eval mode; {} when it has none. Computed once per epoch's weights: the WebShop
+        evaluation's learning curve (callbacks/webshop_eval.py) and this module's log read the same values."""
         datamodule = getattr(self.trainer, "datamodule", None)
         if not getattr(datamodule, "validation_transitions", None):
             return {}
+        now = (self.trainer.current_epoch, self.trainer.global_step)
+        cached = getattr(self, "_held_out", None)
+        if cached is not None and cached[0] == now:
+            return dict(cached[1])
+        training_counts, self._kind_counts = getattr(self, "_kind_counts", None), None  # the epoch's own
         was_training = self.training
         self.eval()
         for batch in datamodule.validation_batches():
@@ -261,9 +267,12 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
             self.count_kind_choices(batch["kinds"], correct)
         self.train(was_training)
         values = self.kind_accuracies()
+        self._kind_counts = training_counts
         steps = {k[len("steps_") :]: v for k, v in values.items() if k.startswith("steps_")}
         right = sum(values[f"accuracy_{kind}"] * n for kind, n in steps.items())
-        return {**values, "accuracy": right / sum(steps.values())} if steps else values
+        values = {**values, "accuracy": right / sum(steps.values())} if steps else values
+        self._held_out = (now, values)
+        return dict(values)
 
 
 class TextQLearning(TextChoiceMixin, QLearningAlgorithm):

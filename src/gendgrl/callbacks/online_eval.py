@@ -84,7 +84,7 @@ class PeriodicEvaluation(L.Callback):
             pl_module.log(name, value, on_epoch=True, prog_bar=name == self.prog_bar_metric, batch_size=1)
 
 
-def _batches_done(pl_module: L.LightningModule) -> int | None:
+def batches_done(pl_module: L.LightningModule) -> int | None:
     if pl_module._trainer is None:
         return None
     return int(pl_module.trainer.fit_loop.epoch_loop.batch_progress.total.completed)
@@ -211,7 +211,7 @@ class OnlineEvaluation(PeriodicEvaluation):
                 "epoch": epoch,
                 # batches trained on when this evaluation ran (global_step would count each of IQL's 4
                 # optimizers)
-                "updates": _batches_done(pl_module),
+                "updates": batches_done(pl_module),
                 "time": time.time(),
                 "eval_seconds": self._eval_seconds,  # of the wall time since the last point: the rest trained
                 "return": metrics["val/return"],
