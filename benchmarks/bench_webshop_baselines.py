@@ -36,7 +36,13 @@ from gendgrl.envs.webshop import Shop, WebShopEnv, get_reward, load_catalogue, w
 from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert
 from gendgrl.envs.webshop.generator import DEFAULT_PRODUCTS
 from gendgrl.envs.webshop.queries import rule_query
-from gendgrl.envs.webshop.rollout import RandomClickPolicy, choice_decider, run_episode, summarize
+from gendgrl.envs.webshop.rollout import (
+    RandomClickPolicy,
+    choice_decider,
+    rule_decider,
+    run_episode,
+    summarize,
+)
 from gendgrl.envs.webshop.tagger import DEFAULT_TAGGER, get_tagger
 
 RANDOM_SEEDS = (0, 1, 2)
@@ -45,19 +51,6 @@ REAL_WEBSHOP = {  # Yao et al. 2022, Table 2 (test goals of the real shop)
     "human_expert": {"score": 82.1, "success_rate": 59.6},
 }
 _TERMS = ("r_type", "r_att", "r_option", "r_price")
-
-
-def rule_decider(env: WebShopEnv) -> str:
-    """Search the instruction, click the first result, buy; back to search on an empty results page."""
-    kind, valid = env.page_kind, env.valid_actions()
-    if kind == "search":
-        return valid[-1]  # search[<instruction, lower-cased>]
-    if kind == "results":
-        items = [a for a in valid if a.startswith("click[item - ")]
-        return items[0] if items else "click[back to search]"
-    if kind == "item":
-        return "click[buy now]"
-    return "click[< prev]"
 
 
 class Reader:

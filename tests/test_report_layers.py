@@ -12,9 +12,13 @@ from pathlib import Path
 import gendgrl.report as report
 
 PACKAGE = Path(report.__file__).parent
-# gendgrl modules outside the report that a function may import late: they pull torch and procgen's stack,
-# which the curves figure rebuilt from committed runs (cached baselines) never needs
-LATE_IMPORTS_ALLOWED = {("curves", "gendgrl.envs"), ("curves", "gendgrl.online.ppo")}
+# gendgrl modules outside the report that a function may import late: they pull torch and procgen's stack (or
+# WebShop's shop), which a figure rebuilt from committed runs (cached baselines) never needs
+LATE_IMPORTS_ALLOWED = {
+    ("curves", "gendgrl.envs"),
+    ("curves", "gendgrl.online.ppo"),
+    ("webshop_study", "gendgrl.envs"),
+}
 
 
 def _layer_of() -> dict[str, int]:

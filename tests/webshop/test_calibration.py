@@ -10,7 +10,7 @@ from collections import defaultdict
 
 import pytest
 
-from benchmarks.bench_webshop_baselines import Reader, rule_decider
+from benchmarks.bench_webshop_baselines import Reader
 from gendgrl.envs.webshop import Shop, WebShopEnv, load_catalogue, write_catalogue
 from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert
 from gendgrl.envs.webshop.generator import (
@@ -23,7 +23,13 @@ from gendgrl.envs.webshop.generator import (
 )
 from gendgrl.envs.webshop.queries import rule_query
 from gendgrl.envs.webshop.reward import get_attribute_reward, token_set_ratio
-from gendgrl.envs.webshop.rollout import RandomClickPolicy, choice_decider, run_episode, summarize
+from gendgrl.envs.webshop.rollout import (
+    RandomClickPolicy,
+    choice_decider,
+    rule_decider,
+    run_episode,
+    summarize,
+)
 
 REAL_RULE_SCORE = 45.6  # WebShop (Yao et al. 2022), Table 2: search the instruction, buy the first result
 

@@ -241,3 +241,18 @@ def test_the_curve_reading_held_out_accuracy_first_leaves_the_training_counts_al
             {k: float(v) for k, v in trainer.callback_metrics.items() if "accuracy" in k or "steps" in k}
         )
     assert logged[0] == logged[1] and logged[0]["train/steps_product"] > 0
+
+
+@pytest.mark.parametrize("algo", ["bc", "bcq", "cql"])
+def test_the_webshop_cpu_study_composes_its_stated_settings(algo):
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(config_name="train", overrides=["experiment=webshop_cpu", f"algo={algo}"])
+    validate(cfg)  # every value checked, no key unknown to the algorithm
+    module = cfg.algo.webshop_module
+    assert cfg.algo.batch_size == 8 and cfg.algo.epochs * cfg.dataset.steps_per_epoch == 600
+    assert module.encoder_layers == 2 and cfg.trainer.accumulate_grad_batches == 1 and cfg.env.val_goals == 30
+    assert cfg.dataset.generate.episodes == 1000 and cfg.callbacks.early_stopping is None
+    if algo == "cql":  # the IL-data row: a target copy within the run
+        assert module.alpha == 4.0 and module.target_update_freq == 100
+    if algo == "bcq":
+        assert module.threshold == 0.5 and module.target_update_freq == 100

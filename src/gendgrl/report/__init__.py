@@ -29,7 +29,7 @@ of the module (LAYERS; tests/test_report_layers.py checks both):
 5. WebShop: `webshop` (its runs' rows, tables and figures);
 6. the report: `__init__` (build_report, gendgrl-report);
 7. commands: `__main__`, and the readers of what the report and the runs wrote: `findings`,
-   `quickstart_runs`, `curves`.
+   `quickstart_runs`, `curves`, `webshop_study`.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ LAYERS = (
     ("plots",),
     ("webshop",),
     ("__init__",),
-    ("__main__", "findings", "quickstart_runs", "curves"),
+    ("__main__", "findings", "quickstart_runs", "curves", "webshop_study"),
 )
 _HELP = __doc__[: __doc__.index("\n\nThe package, in layers")]  # --help: the command, not the layers
 DUPLICATE_RULES = ("first", "newest")

@@ -83,6 +83,20 @@ def interval_estimates(matrix: np.ndarray, reps: int, seed: int, interval: str =
     }
 
 
+def hierarchical_interval(episodes_per_seed: list[np.ndarray], resamples: int = 2000, seed: int = 0):
+    """Mean over seeds of each seed's mean, and its 95% interval from resampling seeds, then episodes."""
+    rng = np.random.default_rng(seed)
+    k = len(episodes_per_seed)
+    means = np.empty(resamples)
+    for b in range(resamples):
+        picked = rng.integers(k, size=k)
+        means[b] = np.mean(
+            [rng.choice(episodes_per_seed[i], len(episodes_per_seed[i])).mean() for i in picked]
+        )
+    center = float(np.mean([e.mean() for e in episodes_per_seed]))
+    return center, float(np.quantile(means, 0.025)), float(np.quantile(means, 0.975))
+
+
 def _mean_std(values: list[float]) -> tuple[float, float]:
     return float(np.mean(values)), float(np.std(values))
 

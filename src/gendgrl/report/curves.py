@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gendgrl.report.aggregate import hierarchical_interval
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path
 
 RUN_FILES = ("curve.json", "results.json")  # copied as they are; run.json is written
@@ -80,20 +81,6 @@ def _run_record(folder: Path) -> dict[str, Any]:
         "precision_requested": str(config["algo"].get("precision")),
         "behaviour_checkpoint": recorded_path(collect["checkpoint"]) if collect.get("checkpoint") else None,
     }
-
-
-def hierarchical_interval(episodes_per_seed: list[np.ndarray], resamples: int = 2000, seed: int = 0):
-    """Mean over seeds of each seed's mean, and its 95% interval from resampling seeds, then episodes."""
-    rng = np.random.default_rng(seed)
-    k = len(episodes_per_seed)
-    means = np.empty(resamples)
-    for b in range(resamples):
-        picked = rng.integers(k, size=k)
-        means[b] = np.mean(
-            [rng.choice(episodes_per_seed[i], len(episodes_per_seed[i])).mean() for i in picked]
-        )
-    center = float(np.mean([e.mean() for e in episodes_per_seed]))
-    return center, float(np.quantile(means, 0.025)), float(np.quantile(means, 0.975))
 
 
 def seconds_per_update(points: list[dict[str, Any]]) -> float | None:

@@ -124,3 +124,16 @@ class RandomClickPolicy:
 
     def choose(self, state: str, actions: list[str]) -> int:
         return int(self.rng.integers(len(actions)))
+
+
+def rule_decider(env: WebShopEnv) -> str:
+    """Search the instruction, click the first result, buy; back to search on an empty results page."""
+    kind, valid = env.page_kind, env.valid_actions()
+    if kind == "search":
+        return valid[-1]  # search[<instruction, lower-cased>]
+    if kind == "results":
+        items = [a for a in valid if a.startswith("click[item - ")]
+        return items[0] if items else "click[back to search]"
+    if kind == "item":
+        return "click[buy now]"
+    return "click[< prev]"

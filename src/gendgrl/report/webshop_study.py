@@ -1,0 +1,393 @@
+"""The WebShop study at CPU scale (experiment=webshop_cpu): its phase-1 choice, table, curves and verdicts.
+
+    python -m gendgrl.report.webshop_study multirun/webshop_cpu --select      # phase 1: BC's learning rate
+    python -m gendgrl.report.webshop_study multirun/webshop_cpu --out docs/results/webshop_cpu --copy-runs
+    python -m gendgrl.report.webshop_study docs/results/webshop_cpu/runs --out docs/results/webshop_cpu
+
+A run is a folder with `curve.json` (the WebShop evaluation's, callbacks/webshop_eval.py) and
+`config_resolved.yaml` (or the `run.json` that `--copy-runs` writes beside the copied curve and results); its
+`results.json` once it finished. The rules, fixed before any run (docs/results/webshop_cpu/README.md):
+
+- phase 1 (`--select`, reads BC seed 0's curves only, never a test score): each learning rate's plateau is
+  the mean validation score over its last PLATEAU_EVALUATIONS evaluations; the higher plateau wins, a tie
+  the paper's 5e-5;
+- a score's interval: 95%, a two-level bootstrap (the seeds, then the goals within each seed's evaluation),
+  so a run's evaluation noise counts as well as the spread over seeds; a baseline's over its seeds (random:
+  3) and goals;
+- BC beats the rule baseline when its test interval lies above the rule's; it is below when its interval
+  lies under; otherwise the two are not separated;
+- BCQ and CQL buy when every seed bought in more than half its test episodes, and beat random clicking when
+  their test interval lies above random's.
+
+Baselines (random clicking, seeds 0-2; the rule baseline; the scripted expert without noise, an upper bound)
+are played once on the runs' shop and cached in `<out>/baselines.json`, per goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from gendgrl.report.aggregate import hierarchical_interval
+from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path
+
+RUN_FILES = ("curve.json", "results.json")
+PLATEAU_EVALUATIONS = 3  # phase 1: the plateau is the mean of the last 3 validation scores (300 updates)
+PAPER_LR = 5e-5
+BUYS = 50.0  # % of test episodes ended by a purchase, in every seed
+SPLITS = ("test", "train")  # results.json's names: train = the train_eval goals
+BASELINE_SEEDS = (0, 1, 2)
+KINDS = ("product", "option", "next", "buy")  # held-out accuracies drawn
+
+
+class StudyError(ValueError):
+    """Input the study's report cannot use; the message names the file."""
+
+
+# ------------------------------------------------------------------------------------------------ the runs
+
+
+def find_runs(root: Path) -> list[dict[str, Any]]:
+    runs = []
+    for curve_path in sorted(Path(root).rglob("curve.json")):
+        folder = curve_path.parent
+        try:
+            curve = json.loads(curve_path.read_text())
+            if curve.get("game") != "webshop":
+                continue
+            record = _run_record(folder)
+            results_path = folder / "results.json"
+            results = json.loads(results_path.read_text()) if results_path.is_file() else None
+            points = sorted(curve["points"], key=lambda p: p["updates"])
+            for point in points:
+                float(point["return"]), len(point["returns"])
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise StudyError(
+                f"{recorded_path(folder)}: unreadable run ({type(err).__name__}: {err})"
+            ) from None
+        runs.append({"folder": folder, **record, "points": points, "results": results})
+    if not runs:
+        raise StudyError(f"no WebShop run with a curve.json under {recorded_path(root)}")
+    return runs
+
+
+def _run_record(folder: Path) -> dict[str, Any]:
+    if (folder / "run.json").is_file():
+        return json.loads((folder / "run.json").read_text())
+    config = yaml.safe_load((folder / "config_resolved.yaml").read_text())
+    env = dict(config["env"])
+    env["cache_dir"] = None  # a machine's search-index cache: rebuilt where the baselines are played
+    if env.get("catalogue"):  # a real catalogue: named relative to the project where it is inside it
+        env["catalogue"] = recorded_path(env["catalogue"])
+    return {
+        "algo": str(config["algo"]["name"]),
+        "seed": int(config["seed"]),
+        "lr": float(config["algo"]["webshop_module"]["lr"]),
+        "env": env,
+    }
+
+
+def copy_runs(runs: list[dict[str, Any]], out: Path) -> None:
+    for run in runs:
+        target = out / "runs" / run["algo"] / f"lr{run['lr']:g}" / f"seed{run['seed']}"
+        if target.resolve() == run["folder"].resolve():
+            continue
+        target.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(target / "run.json", {k: run[k] for k in ("algo", "seed", "lr", "env")})
+        for name in RUN_FILES:
+            if (run["folder"] / name).is_file():
+                shutil.copyfile(run["folder"] / name, target / f".{name}.tmp")
+                (target / f".{name}.tmp").replace(target / name)
+
+
+# ------------------------------------------------------------------------------------------------ phase 1
+
+
+def select_lr(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Phase 1's rule on BC seed 0's validation curves (never a test score)."""
+    candidates = {}
+    for run in runs:
+        if run["algo"] != "bc" or run["seed"] != 0:
+            continue
+        scores = [p["return"] for p in run["points"]]
+        tail = run["points"][-PLATEAU_EVALUATIONS:]
+        candidates[run["lr"]] = {
+            "evaluations": len(scores),
+            "updates": [p["updates"] for p in run["points"]],
+            "validation_scores": scores,
+            "plateau": float(np.mean([p["return"] for p in tail])) if scores else None,
+            "finished": run["results"] is not None,
+        }
+    if len(candidates) < 2:
+        raise StudyError(f"phase 1 needs BC seed 0 at two learning rates; found {sorted(candidates)}")
+    counts = {c["evaluations"] for c in candidates.values()}
+    if len(counts) > 1 or not all(c["finished"] for c in candidates.values()):
+        raise StudyError(
+            "phase 1 is not finished: "
+            + ", ".join(f"lr {lr:g}: {c['evaluations']} evaluations" for lr, c in sorted(candidates.items()))
+        )
+    best = max(c["plateau"] for c in candidates.values())
+    tied = [lr for lr, c in candidates.items() if c["plateau"] == best]
+    chosen = PAPER_LR if PAPER_LR in tied else min(tied)
+    rule = (
+        f"highest mean validation score over the last {PLATEAU_EVALUATIONS} evaluations; a tie: {PAPER_LR:g}"
+    )
+    shown = {f"{lr:g}": c for lr, c in sorted(candidates.items())}
+    return {"rule": rule, "candidates": shown, "chosen_lr": chosen}
+
+
+# ------------------------------------------------------------------------------------------------ baselines
+
+
+def baselines(runs: list[dict[str, Any]], out: Path) -> dict[str, Any]:
+    """Random clicking (3 seeds), the rule baseline and the noise-free expert, per goal, on the runs' test,
+    train_eval and the validation goals of their curves; cached in `<out>/baselines.json`."""
+    env = runs[0]["env"]
+    names = (
+        "num_products",
+        "catalogue_seed",
+        "tagger",
+        "search",
+        "query",
+        "split_stops",
+        "step_limit",
+        "reduce_actions",
+        "val_goals",
+        "eval_goals",
+    )
+    key = {k: env.get(k) for k in names}
+    path = out / "baselines.json"
+    if path.is_file():
+        cached = json.loads(path.read_text())
+        if cached.get("key") == key:
+            return cached
+    # the shop and its rollouts (seconds to build): a report rebuilt from committed runs reads the cache
+    from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert
+    from gendgrl.envs.webshop.factory import eval_env, goal_splits, make_shop, query_fn
+    from gendgrl.envs.webshop.rollout import RandomClickPolicy, choice_decider, rule_decider, run_episode
+
+    shop = make_shop(env)
+    splits = goal_splits(shop, env)
+    queries = query_fn(env, shop)
+    limit = env.get("eval_goals")
+    goals = {name: list(splits[name].indices()) for name in ("train", "test")}
+    goals = {name: g[: int(limit)] if limit else g for name, g in goals.items()}
+    goals["val"] = (
+        list(splits["val"].indices())[: int(env["val_goals"])]
+        if env.get("val_goals")
+        else list(splits["val"].indices())
+    )
+
+    def play(decide, goal_list, seed) -> dict[str, list]:
+        environment = eval_env(shop, env, seed)
+        results = [run_episode(environment, g, decide) for g in goal_list]
+        return {
+            "scores": [float(r.reward) * 100 for r in results],
+            "bought": [bool(r.purchased) for r in results],
+        }
+
+    record: dict[str, Any] = {"key": key, "goals": goals, "baselines": {}}
+    for name, goal_list in goals.items():
+        random = [play(choice_decider(RandomClickPolicy(s), queries), goal_list, s) for s in BASELINE_SEEDS]
+        rule = play(rule_decider, goal_list, 0)
+        expert = play(ScriptedExpert(ExpertNoise(), seed=0).decide, goal_list, 0)
+        record["baselines"][name] = {"random": random, "rule": [rule], "expert": [expert]}
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, record)
+    return record
+
+
+# ------------------------------------------------------------------------------------------------ the table
+
+
+def _interval(per_seed: list[list[float]]) -> dict[str, float]:
+    mean, low, high = hierarchical_interval([np.asarray(x, dtype=float) for x in per_seed])
+    return {"mean": mean, "low": low, "high": high}
+
+
+def summarize(runs: list[dict[str, Any]], lines: dict[str, Any]) -> dict[str, Any]:
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = defaultdict(list)
+    for run in runs:
+        groups[(run["algo"], run["lr"])].append(run)
+    rows = {}
+    for name in ("random", "rule", "expert"):
+        rows[name] = {"seeds": None}
+        for split in SPLITS:
+            played = lines["baselines"][split][name]  # one entry per seed
+            rows[name][split] = {
+                **_interval([p["scores"] for p in played]),
+                "bought": [100 * float(np.mean(p["bought"])) for p in played],
+                "success": float(np.mean([100 * np.mean(np.asarray(p["scores"]) >= 100) for p in played])),
+                "never_buys": [not any(p["bought"]) for p in played],
+            }
+    for (algo, lr), group in sorted(groups.items()):
+        finished = [r for r in group if r["results"] is not None]
+        label = f"{algo} (lr {lr:g})"
+        row: dict[str, Any] = {"seeds": sorted(r["seed"] for r in finished), "runs": len(group)}
+        for split in SPLITS:
+            if not finished:
+                row[split] = None
+                continue
+            per_seed = [[x * 10 for x in r["results"]["splits"][split]["returns"]] for r in finished]
+            bought = [float(r["results"]["splits"][split]["purchase_rate"]) for r in finished]
+            success = [float(r["results"]["splits"][split]["success_rate"]) for r in finished]
+            never = [bool(r["results"]["splits"][split]["never_buys"]) for r in finished]
+            row[split] = {**_interval(per_seed), "bought": bought, "success": float(np.mean(success)),
+                          "never_buys": never}  # fmt: skip
+        row["curve"] = _curve(group)
+        rows[label] = row
+    return rows
+
+
+def _curve(group: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Validation score (mean over seeds, 95% two-level interval) and held-out accuracy at every evaluation
+    all seeds have reached."""
+    shared = sorted(set.intersection(*({p["updates"] for p in r["points"]} for r in group)))
+    curve = []
+    for updates in shared:
+        points = [next(p for p in r["points"] if p["updates"] == updates) for r in group]
+        accuracy = {}
+        for kind in KINDS:
+            values = [p["held_out_accuracy"].get(f"accuracy_{kind}") for p in points]
+            values = [v for v in values if v is not None]
+            if values:
+                accuracy[kind] = float(np.mean(values))
+        curve.append({"updates": updates, **_interval([p["returns"] for p in points]),
+                      "purchase_rate": float(np.mean([p["purchase_rate"] for p in points])),
+                      "held_out_accuracy": accuracy})  # fmt: skip
+    return curve
+
+
+def verdicts(rows: dict[str, Any]) -> dict[str, str]:
+    rule, random = rows["rule"]["test"], rows["random"]["test"]
+    found = {}
+    for label, row in rows.items():
+        test = row.get("test")
+        if test is None or row.get("seeds") is None:  # a baseline, or no run finished
+            continue
+        algo = label.split(" ")[0]
+        if algo == "bc":
+            if test["low"] > rule["high"]:
+                found[label] = "above the rule baseline (intervals apart)"
+            elif test["high"] < rule["low"]:
+                found[label] = "below the rule baseline (intervals apart)"
+            else:
+                found[label] = "not separated from the rule baseline"
+        else:
+            buys = all(b > BUYS for b in test["bought"])
+            above = test["low"] > random["high"]
+            found[label] = (
+                f"{'buys' if buys else 'does not buy'} (bought % per seed: "
+                f"{', '.join(f'{b:.0f}' for b in test['bought'])}); "
+                f"{'above' if above else 'not above'} random clicking"
+                + (" (never buys in a seed)" if any(test["never_buys"]) else "")
+            )
+    return found
+
+
+def table(rows: dict[str, Any]) -> str:
+    lines = [
+        "| policy | seeds | test score [95% CI] | test success % | test bought % "
+        "| train_eval score [95% CI] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, row in rows.items():
+        test, train = row.get("test"), row.get("train")
+        if test is None:
+            lines.append(f"| {label} | 0 of {row['runs']} finished | — | — | — | — |")
+            continue
+        seeds = len(row["seeds"]) if row.get("seeds") is not None else len(test["bought"])  # baselines: runs
+        success = f"{test['success']:.1f}"
+        bought = ", ".join(f"{b:.0f}" for b in test["bought"])
+        lines.append(f"| {label} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} |")
+    return "\n".join(lines) + "\n"
+
+
+def _ci(x: dict[str, float]) -> str:
+    return f"{x['mean']:.1f} [{x['low']:.1f}, {x['high']:.1f}]"
+
+
+def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    learned = {label: row for label, row in rows.items() if row.get("curve")}
+    fig, (score_ax, accuracy_ax) = plt.subplots(1, 2, figsize=(9.0, 3.4))
+    for i, (label, row) in enumerate(learned.items()):
+        x = [c["updates"] for c in row["curve"]]
+        score_ax.plot(x, [c["mean"] for c in row["curve"]], color=f"C{i}", label=label)
+        score_ax.fill_between(x, [c["low"] for c in row["curve"]], [c["high"] for c in row["curve"]],
+                              color=f"C{i}", alpha=0.2)  # fmt: skip
+    for name, color in (("random", "C7"), ("rule", "C3")):
+        value = float(np.mean([np.mean(p["scores"]) for p in lines["baselines"]["val"][name]]))
+        score_ax.axhline(value, color=color, linestyle="--", linewidth=1, label=f"{name} (same goals)")
+    score_ax.set_xlabel("updates")
+    score_ax.set_ylabel(f"validation score, {len(lines['goals']['val'])} goals (95% CI)")
+    score_ax.legend(fontsize=7)
+    bc = [row for label, row in learned.items() if label.startswith("bc ")]
+    for row, style in zip(bc, ("-", ":", "--")):
+        for j, kind in enumerate(KINDS):
+            x = [c["updates"] for c in row["curve"] if kind in c["held_out_accuracy"]]
+            y = [c["held_out_accuracy"][kind] for c in row["curve"] if kind in c["held_out_accuracy"]]
+            accuracy_ax.plot(x, y, color=f"C{j}", linestyle=style, label=kind if row is bc[0] else None)
+    accuracy_ax.set_xlabel("updates")
+    accuracy_ax.set_ylabel("BC's held-out choice accuracy")
+    accuracy_ax.set_ylim(0, 1)
+    accuracy_ax.legend(fontsize=7, title="step kind", title_fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------------ command
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m gendgrl.report.webshop_study",
+                                     description=__doc__.split("\n\n")[0])  # fmt: skip
+    parser.add_argument(
+        "root", type=Path, help="the study's sweep folder (multirun/webshop_cpu) or committed runs"
+    )
+    parser.add_argument("--out", type=Path, help="folder for study.json/.md/.png (not with --select)")
+    parser.add_argument("--select", action="store_true", help="phase 1: the learning rate the rule chooses")
+    parser.add_argument("--copy-runs", action="store_true", help="copy each run's small files into OUT/runs")
+    args = parser.parse_args(argv)
+    try:
+        if not args.select and args.out is None:
+            raise StudyError("pass --out OUT (the report's folder), or --select for phase 1's choice")
+        if args.out is not None and args.out.exists() and not args.out.is_dir():
+            raise StudyError(f"--out {args.out}: is a file, not a folder")
+        runs = find_runs(args.root)
+        if args.select:
+            choice = select_lr(runs)
+            print(json.dumps(choice, indent=1))
+            if args.out is not None:
+                args.out.mkdir(parents=True, exist_ok=True)
+                atomic_write_json(args.out / "selection.json", choice)
+            return
+    except StudyError as err:
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.copy_runs:
+        copy_runs(runs, args.out)
+    lines = baselines(runs, args.out)
+    rows = summarize(runs, lines)
+    found = verdicts(rows)
+    text = table(rows) + "\n" + "".join(f"- {label}: {v}\n" for label, v in found.items())
+    plot(args.out / "study.png", rows, lines)
+    atomic_write_json(args.out / "study.json", {"rows": rows, "verdicts": found})
+    atomic_write_bytes(args.out / "study.md", text.encode())
+    print(text, end="")
+
+
+if __name__ == "__main__":
+    main()

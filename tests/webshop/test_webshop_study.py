@@ -1,0 +1,174 @@
+"""The WebShop study's report (gendgrl.report.webshop_study): phase 1's learning-rate rule reads validation
+curves only, the table's intervals come from seeds and goals, the verdicts follow the stated rules, and the
+baselines are played on the runs' shop once and cached."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gendgrl.report import webshop_study as study
+
+ENV = {"num_products": 1000, "catalogue_seed": 0, "tagger": "heuristic", "search": "bm25", "catalogue": None,
+       "cache_dir": None, "query": {"source": "rule"}, "split_stops": None, "step_limit": 15,
+       "reduce_actions": True, "val_goals": 5, "eval_goals": 8, "human_goals": True, "price_seed": 0,
+       "splits": {"train": {"name": "train_eval"}, "val": {"name": "validation"},
+                  "test": {"name": "test"}}}  # fmt: skip
+
+
+def _points(scores: list[float], goals: int = 5) -> list[dict]:
+    return [{"epoch": k, "updates": 100 * (k + 1), "time": float(k), "eval_seconds": 0.1, "return": s,
+             "success_rate": 0.0, "purchase_rate": 100.0, "returns": [s] * goals,
+             "goal_indices": list(range(goals)),
+             "held_out_accuracy": {"accuracy_product": 0.1 * k, "accuracy_buy": 1.0}}
+            for k, s in enumerate(scores)]  # fmt: skip
+
+
+def _results(test: list[float], bought: float = 100.0) -> dict:
+    split = {"returns": [x / 10 for x in test], "purchase_rate": bought, "success_rate": 0.0,
+             "never_buys": bought == 0.0}  # fmt: skip
+    return {"splits": {"test": split, "train": dict(split)}}
+
+
+def make_run(
+    root: Path, algo: str, lr: float, seed: int, scores: list[float], test=None, bought=100.0
+) -> Path:
+    folder = root / algo / f"lr{lr:g}" / f"seed{seed}"
+    folder.mkdir(parents=True)
+    (folder / "run.json").write_text(json.dumps({"algo": algo, "seed": seed, "lr": lr, "env": ENV}))
+    (folder / "curve.json").write_text(json.dumps({"game": "webshop", "split": {"name": "val"},
+                                                   "points": _points(scores)}))  # fmt: skip
+    if test is not None:
+        (folder / "results.json").write_text(json.dumps(_results(test, bought)))
+    return folder
+
+
+def test_phase_one_chooses_the_higher_plateau_of_the_last_three_validation_scores(tmp_path):
+    # 2e-4 has the best single evaluation, 5e-5 the higher last three
+    make_run(tmp_path, "bc", 5e-5, 0, [10, 20, 40, 41, 42, 43], test=[0.0] * 8)
+    make_run(tmp_path, "bc", 2e-4, 0, [10, 60, 44, 30, 30, 30], test=[100.0] * 8)  # its test score is unread
+    choice = study.select_lr(study.find_runs(tmp_path))
+    assert choice["chosen_lr"] == 5e-5
+    assert choice["candidates"]["5e-05"]["plateau"] == pytest.approx(42.0)
+    assert choice["candidates"]["0.0002"]["plateau"] == pytest.approx(30.0)
+
+
+def test_a_tie_goes_to_the_papers_rate_and_an_unfinished_phase_is_refused(tmp_path, capsys):
+    make_run(tmp_path, "bc", 2e-4, 0, [30, 30, 30], test=[0.0] * 8)
+    make_run(tmp_path, "bc", 5e-5, 0, [30, 30, 30], test=[0.0] * 8)
+    assert study.select_lr(study.find_runs(tmp_path))["chosen_lr"] == 5e-5
+    make_run(tmp_path / "more", "bc", 1e-3, 0, [30, 30])  # still running: no results.json
+    with pytest.raises(SystemExit) as exit_:
+        study.main([str(tmp_path), "--select"])
+    assert exit_.value.code == 2
+    assert "phase 1 is not finished" in capsys.readouterr().err
+    with pytest.raises(
+        study.StudyError, match="phase 1 is not finished: lr 5e-05: 3 evaluations.*lr 0.001: 2"
+    ):
+        study.select_lr(study.find_runs(tmp_path))
+
+
+def _cached_baselines(out: Path, rule: list[float], random: list[list[float]]) -> None:
+    names = ("num_products", "catalogue_seed", "tagger", "search", "query", "split_stops", "step_limit",
+             "reduce_actions", "val_goals", "eval_goals")  # fmt: skip
+    played = {
+        "random": [{"scores": r, "bought": [True] * len(r)} for r in random],
+        "rule": [{"scores": rule, "bought": [True] * len(rule)}],
+        "expert": [{"scores": [100.0] * len(rule), "bought": [True] * len(rule)}],
+    }
+    record = {"key": {k: ENV.get(k) for k in names}, "goals": {"val": list(range(5))},
+              "baselines": {split: played for split in ("test", "train", "val")}}  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "baselines.json").write_text(json.dumps(record))
+
+
+def test_the_table_and_verdicts_follow_the_stated_rules(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    rng = np.random.default_rng(0)
+    rule = list(rng.choice([0.0, 50.0, 60.0], size=40))  # about 37 +- 8
+    random = [list(rng.choice([0.0, 30.0], size=40)) for _ in range(3)]  # about 15
+    _cached_baselines(out, rule, random)
+    for seed in range(3):
+        make_run(runs, "bc", 5e-5, seed, [50, 60, 70], test=[80.0, 90.0] * 20)  # far above the rule
+        make_run(runs, "bcq", 5e-5, seed, [0, 0, 0], test=[0.0] * 40, bought=0.0)  # never buys
+        make_run(runs, "cql", 5e-5, seed, [20, 30, 40], test=[40.0, 50.0] * 20, bought=90.0)
+    study.main([str(runs), "--out", str(out)])
+    report = json.loads((out / "study.json").read_text())
+    verdicts = report["verdicts"]
+    assert verdicts["bc (lr 5e-05)"] == "above the rule baseline (intervals apart)"
+    assert (
+        verdicts["bcq (lr 5e-05)"].startswith("does not buy")
+        and "never buys in a seed" in verdicts["bcq (lr 5e-05)"]
+    )
+    assert (
+        verdicts["cql (lr 5e-05)"].startswith("buys")
+        and "; above random clicking" in verdicts["cql (lr 5e-05)"]
+    )
+    bc = report["rows"]["bc (lr 5e-05)"]["test"]
+    assert bc["mean"] == pytest.approx(85.0) and bc["low"] < 85.0 < bc["high"]  # goals resampled: not a point
+    assert report["rows"]["rule"]["test"]["mean"] == pytest.approx(np.mean(rule))
+    table = (out / "study.md").read_text()
+    assert "| bc (lr 5e-05) | 3 | 85.0 [" in table and "| random | 3 |" in table
+    assert (out / "study.png").stat().st_size > 0
+    curve = report["rows"]["bc (lr 5e-05)"]["curve"]
+    assert [c["updates"] for c in curve] == [100, 200, 300]
+    assert curve[2]["held_out_accuracy"]["product"] == pytest.approx(0.2)
+
+
+def test_bc_inside_the_rules_interval_is_not_separated_and_one_below_is_below(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    rule = [0.0, 100.0] * 20  # 50, wide
+    _cached_baselines(out, rule, [[0.0] * 40] * 3)
+    make_run(runs, "bc", 5e-5, 0, [1, 2, 3], test=[50.0] * 40)
+    make_run(runs / "low", "bc", 2e-4, 0, [1, 2, 3], test=[1.0] * 40)
+    study.main([str(runs), "--out", str(out)])
+    verdicts = json.loads((out / "study.json").read_text())["verdicts"]
+    assert verdicts["bc (lr 5e-05)"] == "not separated from the rule baseline"
+    assert verdicts["bc (lr 0.0002)"] == "below the rule baseline (intervals apart)"
+
+
+def test_committed_copies_rebuild_the_same_report(tmp_path):
+    runs, out = tmp_path / "multirun", tmp_path / "docs"
+    _cached_baselines(out, [40.0, 50.0] * 20, [[10.0, 20.0] * 20] * 3)
+    for seed in range(2):
+        make_run(runs, "bc", 5e-5, seed, [50, 60], test=[60.0, 70.0] * 20)
+    make_run(runs, "cql", 5e-5, 0, [10, 20])  # unfinished: copied, counted, not in the verdicts
+    study.main([str(runs), "--out", str(out), "--copy-runs"])
+    first = json.loads((out / "study.json").read_text())
+    assert sorted(p.parent.name for p in (out / "runs").rglob("curve.json")) == ["seed0", "seed0", "seed1"]
+    assert "| cql (lr 5e-05) | 0 of 1 finished |" in (out / "study.md").read_text()
+    study.main([str(out / "runs"), "--out", str(out)])
+    assert json.loads((out / "study.json").read_text()) == first
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        study.main([str(tmp_path), "--out", str(tmp_path / "out")])
+    assert exit_.value.code == 2 and "no WebShop run with a curve.json under" in capsys.readouterr().err
+    folder = make_run(tmp_path, "bc", 5e-5, 0, [1, 2])
+    (folder / "curve.json").write_text("{not json")
+    with pytest.raises(SystemExit):
+        study.main([str(tmp_path), "--out", str(tmp_path / "out")])
+    assert "unreadable run (JSONDecodeError" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        study.main([str(tmp_path)])
+    assert "pass --out OUT" in capsys.readouterr().err
+
+
+def test_the_baselines_are_played_on_the_runs_shop_once_and_cached(tmp_path, monkeypatch):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    make_run(runs, "bc", 5e-5, 0, [1, 2], test=[0.0] * 8)
+    found = study.find_runs(runs)
+    lines = study.baselines(found, out)
+    test = lines["baselines"]["test"]
+    assert len(lines["goals"]["test"]) == 8 and len(lines["goals"]["val"]) == 5  # eval_goals, val_goals
+    assert len(test["random"]) == 3 and all(len(p["scores"]) == 8 for p in test["random"])
+    assert np.mean(test["expert"][0]["scores"]) > np.mean(test["rule"][0]["scores"])  # the upper bound
+    assert all(test["rule"][0]["bought"])  # the rule always buys
+    import gendgrl.envs.webshop.factory as factory
+
+    monkeypatch.setattr(factory, "make_shop", lambda env: pytest.fail("played again instead of cached"))
+    assert study.baselines(found, out) == lines
