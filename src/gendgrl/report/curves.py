@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ import numpy as np
 import yaml
 
 from gendgrl.report.aggregate import hierarchical_interval
+from gendgrl.report.runs import copy_run_files, curve_runs
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path
 
 RUN_FILES = ("curve.json", "results.json")  # copied as they are; run.json is written
@@ -45,23 +45,10 @@ class CurvesError(ValueError):
 
 
 def find_runs(root: Path) -> list[dict[str, Any]]:
-    """Every run folder under `root` with a curve: its algorithm, seed, curve points and results."""
-    runs = []
-    for curve_path in sorted(Path(root).rglob("curve.json")):
-        folder = curve_path.parent
-        try:
-            curve = json.loads(curve_path.read_text())
-            points = curve["points"]
-            run = _run_record(folder)
-            results_path = folder / "results.json"
-            results = json.loads(results_path.read_text()) if results_path.is_file() else None
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise CurvesError(
-                f"{recorded_path(folder)}: unreadable run ({type(err).__name__}: {err})"
-            ) from None
-        split = curve["split"]
-        runs.append({"folder": folder, **run, "game": curve["game"], "split": split, "points": points,
-                     "results": results})  # fmt: skip
+    """Every Procgen run folder under `root` with a curve: its algorithm, seed, curve points and results."""
+    runs = curve_runs(root, _run_record, CurvesError, keep=lambda curve: curve.get("game") != "webshop")
+    for run in runs:
+        run["game"], run["split"] = run["curve"]["game"], run["curve"]["split"]
     if not runs:
         raise CurvesError(
             f"no run with a curve.json under {recorded_path(root)} (experiment=budget writes them)"
@@ -225,16 +212,8 @@ def _num(x: float | None) -> str:
 
 def copy_runs(runs: list[dict[str, Any]], out: Path) -> None:
     for run in runs:
-        target = out / "runs" / run["algo"] / f"seed{run['seed']}"
-        if target.resolve() == run["folder"].resolve():
-            continue
-        target.mkdir(parents=True, exist_ok=True)
         record = {k: run[k] for k in ("algo", "seed", "precision_requested", "behaviour_checkpoint")}
-        atomic_write_json(target / "run.json", record)
-        for name in RUN_FILES:
-            if (run["folder"] / name).is_file():
-                shutil.copyfile(run["folder"] / name, target / f".{name}.tmp")
-                (target / f".{name}.tmp").replace(target / name)
+        copy_run_files(run["folder"], out / "runs" / run["algo"] / f"seed{run['seed']}", record, RUN_FILES)
 
 
 def main(argv: list[str] | None = None) -> None:

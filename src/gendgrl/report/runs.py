@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ import yaml
 from omegaconf import OmegaConf
 
 import gendgrl  # noqa: F401  (registers the config resolvers the run configs use)
+from gendgrl.utils import atomic_write_json, recorded_path
 
 ONLINE = "online"  # the dataset name of runs without one (PPO)
 # Config keys that are never part of a variant: the cell (game, seed), the grouping (algorithm, dataset,
@@ -716,3 +718,39 @@ def require_complete(completeness: Completeness, limit: int = 30) -> None:
         + "\nFinish (or requeue) them, or pass --allow-incomplete to report what is there "
         "(it lists what it drops)."
     )
+
+
+def copy_run_files(source: Path, target: Path, record: dict[str, Any], names: tuple[str, ...]) -> None:
+    """Commit a run's small files: `names` copied from `source` into `target` (each replaced in one rename)
+    beside a `run.json` of what a report reads from the run's config, so it is rebuilt from the copy."""
+    if target.resolve() == source.resolve():
+        return
+    target.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(target / "run.json", record)
+    for name in names:
+        if (source / name).is_file():
+            shutil.copyfile(source / name, target / f".{name}.tmp")
+            (target / f".{name}.tmp").replace(target / name)
+
+
+def curve_runs(
+    root: Path, run_record, error: type[Exception], keep=lambda curve: True
+) -> list[dict[str, Any]]:
+    """Every run folder under `root` with a `curve.json` that `keep` accepts: its folder, curve, the record
+    `run_record(folder)` reads from its config, and its results (None while it runs). A file that cannot
+    be read is an `error` naming the folder."""
+    runs = []
+    for curve_path in sorted(Path(root).rglob("curve.json")):
+        folder = curve_path.parent
+        try:
+            curve = json.loads(curve_path.read_text())
+            if not keep(curve):
+                continue
+            record = run_record(folder)
+            results_path = folder / "results.json"
+            results = json.loads(results_path.read_text()) if results_path.is_file() else None
+            points = sorted(curve["points"], key=lambda p: p["updates"])
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+            raise error(f"{recorded_path(folder)}: unreadable run ({type(err).__name__}: {err})") from None
+        runs.append({"folder": folder, **record, "curve": curve, "points": points, "results": results})
+    return runs

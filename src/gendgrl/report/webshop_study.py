@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ import numpy as np
 import yaml
 
 from gendgrl.report.aggregate import hierarchical_interval
+from gendgrl.report.runs import copy_run_files, curve_runs
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path
 
 RUN_FILES = ("curve.json", "results.json")
@@ -55,24 +55,11 @@ class StudyError(ValueError):
 
 
 def find_runs(root: Path) -> list[dict[str, Any]]:
-    runs = []
-    for curve_path in sorted(Path(root).rglob("curve.json")):
-        folder = curve_path.parent
-        try:
-            curve = json.loads(curve_path.read_text())
-            if curve.get("game") != "webshop":
-                continue
-            record = _run_record(folder)
-            results_path = folder / "results.json"
-            results = json.loads(results_path.read_text()) if results_path.is_file() else None
-            points = sorted(curve["points"], key=lambda p: p["updates"])
-            for point in points:
-                float(point["return"]), len(point["returns"])
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            raise StudyError(
-                f"{recorded_path(folder)}: unreadable run ({type(err).__name__}: {err})"
-            ) from None
-        runs.append({"folder": folder, **record, "points": points, "results": results})
+    runs = curve_runs(root, _run_record, StudyError, keep=lambda curve: curve.get("game") == "webshop")
+    for run in runs:
+        for point in run["points"]:
+            if not isinstance(point.get("return"), int | float) or not isinstance(point.get("returns"), list):
+                raise StudyError(f"{recorded_path(run['folder'])}/curve.json: a point without its scores")
     if not runs:
         raise StudyError(f"no WebShop run with a curve.json under {recorded_path(root)}")
     return runs
@@ -97,14 +84,7 @@ def _run_record(folder: Path) -> dict[str, Any]:
 def copy_runs(runs: list[dict[str, Any]], out: Path) -> None:
     for run in runs:
         target = out / "runs" / run["algo"] / f"lr{run['lr']:g}" / f"seed{run['seed']}"
-        if target.resolve() == run["folder"].resolve():
-            continue
-        target.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(target / "run.json", {k: run[k] for k in ("algo", "seed", "lr", "env")})
-        for name in RUN_FILES:
-            if (run["folder"] / name).is_file():
-                shutil.copyfile(run["folder"] / name, target / f".{name}.tmp")
-                (target / f".{name}.tmp").replace(target / name)
+        copy_run_files(run["folder"], target, {k: run[k] for k in ("algo", "seed", "lr", "env")}, RUN_FILES)
 
 
 # ------------------------------------------------------------------------------------------------ phase 1
