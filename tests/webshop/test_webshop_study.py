@@ -172,3 +172,115 @@ def test_the_baselines_are_played_on_the_runs_shop_once_and_cached(tmp_path, mon
 
     monkeypatch.setattr(factory, "make_shop", lambda env: pytest.fail("played again instead of cached"))
     assert study.baselines(found, out) == lines
+
+
+def _complete_results() -> dict:
+    return _results([10.0] * 8)
+
+
+@pytest.mark.parametrize(
+    ("damage", "named"),
+    [
+        (
+            lambda f: (f / "run.json").write_text(json.dumps({"algo": "bc"})),
+            "run.json: unreadable run (KeyError",
+        ),
+        (lambda f: (f / "run.json").write_text("[1]"), "run.json: unreadable run (TypeError"),
+        (
+            lambda f: (f / "results.json").write_text(json.dumps({"splits": {}})),
+            "results.json: unreadable run",
+        ),
+        (
+            lambda f: (f / "results.json").write_text(json.dumps({"splits": {"test": {"returns": [1]}}})),
+            "results.json: unreadable run (KeyError: 'purchase_rate')",
+        ),
+        (lambda f: _drop_from_first_point(f, "purchase_rate"), "curve.json: unreadable run (KeyError"),
+        (lambda f: _drop_from_first_point(f, "held_out_accuracy"), "curve.json: unreadable run (KeyError"),
+    ],
+)
+def test_a_run_whose_files_lack_what_the_report_reads_is_named_in_one_line(tmp_path, capsys, damage, named):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    _cached_baselines(out, [10.0] * 8, [[0.0] * 8] * 3)
+    folder = make_run(runs, "bc", 5e-5, 0, [1, 2, 3], test=[0.0] * 8)
+    make_run(runs, "bc", 2e-4, 0, [1, 2, 3], test=[0.0] * 8)
+    damage(folder)
+    for args in ([str(runs), "--select"], [str(runs), "--out", str(out)]):
+        with pytest.raises(SystemExit) as exit_:
+            study.main(args)
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2 and len(err.strip().splitlines()) == 1
+        assert f"bc/lr5e-05/seed0/{named}" in err
+    assert not (out / "study.json").exists()
+
+
+def _drop_from_first_point(folder: Path, key: str) -> None:
+    curve = json.loads((folder / "curve.json").read_text())
+    del curve["points"][0][key]
+    (folder / "curve.json").write_text(json.dumps(curve))
+
+
+def test_a_run_found_twice_is_refused_not_counted_as_two_seeds(tmp_path, capsys):
+    # e.g. the report's own copies under the sweep folder, or a run copied by hand beside its original
+    make_run(tmp_path, "bc", 5e-5, 0, [1, 2, 3], test=[0.0] * 8)
+    make_run(tmp_path / "copy", "bc", 5e-5, 0, [1, 2, 3], test=[0.0] * 8)
+    with pytest.raises(SystemExit) as exit_:
+        study.main([str(tmp_path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "are both bc at lr 5e-05, seed 0" in err
+
+
+def test_runs_on_another_shop_are_refused(tmp_path, capsys):
+    make_run(tmp_path, "bc", 5e-5, 0, [1, 2, 3], test=[0.0] * 8)
+    other = make_run(tmp_path, "bc", 2e-4, 0, [1, 2, 3], test=[0.0] * 8)
+    record = json.loads((other / "run.json").read_text())
+    record["env"] = {**ENV, "val_goals": 30}
+    (other / "run.json").write_text(json.dumps(record))
+    with pytest.raises(SystemExit) as exit_:
+        study.main([str(tmp_path), "--select"])
+    assert exit_.value.code == 2 and "different shops" in capsys.readouterr().err
+
+
+def test_the_table_says_how_many_runs_have_not_finished(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    _cached_baselines(out, [10.0] * 8, [[0.0] * 8] * 3)
+    make_run(runs, "bc", 5e-5, 0, [1, 2, 3], test=[0.0] * 8)
+    make_run(runs, "bc", 5e-5, 1, [1, 2])  # still running
+    study.main([str(runs), "--out", str(out)])
+    assert "| bc (lr 5e-05) | 1 of 2 finished | 0.0 [" in (out / "study.md").read_text()
+
+
+def test_an_unreadable_baselines_cache_is_played_again(tmp_path, monkeypatch):
+    from gendgrl.envs.webshop import factory
+
+    class WouldPlay(Exception):
+        pass
+
+    def make_shop(env):
+        raise WouldPlay
+
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    found = study.find_runs(make_run(runs, "bc", 5e-5, 0, [1, 2, 3], test=[0.0] * 8).parent)
+    out.mkdir()
+    monkeypatch.setattr(factory, "make_shop", make_shop)
+    for cache in ("{half a fi", json.dumps({"key": study._shop_key(ENV)}), "[]"):  # cut, incomplete, other
+        (out / "baselines.json").write_text(cache)
+        with pytest.raises(WouldPlay):  # played again, not a JSONDecodeError / KeyError
+            study.baselines(found, out)
+    _cached_baselines(out, [10.0] * 8, [[0.0] * 8] * 3)  # a complete cache of this shop: read, not played
+    assert study.baselines(found, out)["baselines"]["test"]["rule"][0]["scores"] == [10.0] * 8
+
+
+def test_copy_runs_twice_gives_the_same_copies_and_the_same_study(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    _cached_baselines(out, [10.0] * 8, [[0.0] * 8] * 3)
+    for seed in range(2):
+        make_run(runs, "bc", 5e-5, seed, [1, 2, 3], test=[float(seed)] * 8)
+    study.main([str(runs), "--out", str(out), "--copy-runs"])
+    first = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    study.main([str(runs), "--out", str(out), "--copy-runs"])
+    study.main([str(out / "runs"), "--out", str(out)])  # rebuilt from the copies
+    again = {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    assert set(first) == set(again) and not [p for p in again if p.name.endswith(".tmp")]
+    assert first[Path("study.json")] == again[Path("study.json")]
+    copied = Path("runs/bc/lr5e-05/seed1/results.json")
+    assert first[copied] == again[copied] == (runs / "bc" / "lr5e-05" / "seed1" / "results.json").read_bytes()

@@ -6,7 +6,11 @@
 
 A run is a folder with `curve.json` (the WebShop evaluation's, callbacks/webshop_eval.py) and
 `config_resolved.yaml` (or the `run.json` that `--copy-runs` writes beside the copied curve and results); its
-`results.json` once it finished. The rules, fixed before any run (docs/results/webshop_cpu/README.md):
+`results.json` once it finished. Each run is found once (the same algorithm, learning rate and seed twice
+would count as two seeds) and all on one shop, else the report stops naming the folders; a damaged file is
+named in one line. The table says how many of a row's runs have finished.
+
+The rules, fixed before any run (docs/results/webshop_cpu/README.md):
 
 - phase 1 (`--select`, reads BC seed 0's curves only, never a test score): each learning rate's plateau is
   the mean validation score over its last PLATEAU_EVALUATIONS evaluations; the higher plateau wins, a tie
@@ -27,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -58,40 +61,74 @@ def find_runs(root: Path) -> list[dict[str, Any]]:
     runs = []
     for curve_path in sorted(Path(root).rglob("curve.json")):
         folder = curve_path.parent
+        reading = curve_path  # the file a damaged run's message names
         try:
             curve = json.loads(curve_path.read_text())
-            if curve.get("game") != "webshop":
+            if not isinstance(curve, dict) or curve.get("game") != "webshop":
                 continue
-            record = _run_record(folder)
-            results_path = folder / "results.json"
-            results = json.loads(results_path.read_text()) if results_path.is_file() else None
             points = sorted(curve["points"], key=lambda p: p["updates"])
             for point in points:
-                float(point["return"]), len(point["returns"])
-        except (OSError, ValueError, KeyError, TypeError) as err:
+                float(point["return"]), float(point["purchase_rate"]), dict(point["held_out_accuracy"])
+                [float(r) for r in point["returns"]]
+            reading = folder / ("run.json" if (folder / "run.json").is_file() else "config_resolved.yaml")
+            record = _run_record(folder)
+            reading = folder / "results.json"
+            results = json.loads(reading.read_text()) if reading.is_file() else None
+            if results is not None:
+                for split in SPLITS:
+                    found = results["splits"][split]
+                    [float(r) for r in found["returns"]]
+                    float(found["purchase_rate"]), float(found["success_rate"]), bool(found["never_buys"])
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise StudyError(
-                f"{recorded_path(folder)}: unreadable run ({type(err).__name__}: {err})"
+                f"{recorded_path(reading)}: unreadable run ({type(err).__name__}: {err})"
             ) from None
         runs.append({"folder": folder, **record, "points": points, "results": results})
     if not runs:
         raise StudyError(f"no WebShop run with a curve.json under {recorded_path(root)}")
+    _check_one_study(runs)
     return runs
+
+
+def _check_one_study(runs: list[dict[str, Any]]) -> None:
+    """One run per algorithm, learning rate and seed (a run found twice would count as two seeds), all on
+    one shop (the baselines are played on it)."""
+    seen: dict[tuple, Path] = {}
+    for run in runs:
+        key = (run["algo"], float(run["lr"]), int(run["seed"]))
+        if key in seen:
+            raise StudyError(
+                f"{recorded_path(run['folder'])} and {recorded_path(seen[key])} are both {run['algo']} at lr "
+                f"{run['lr']:g}, seed {run['seed']}: pass a ROOT that holds each run once"
+            )
+        seen[key] = run["folder"]
+    shops = {json.dumps(_shop_key(run["env"]), sort_keys=True): run["folder"] for run in runs}
+    if len(shops) > 1:
+        raise StudyError(
+            "the runs are on different shops (env settings differ: "
+            + ", ".join(recorded_path(f) for f in shops.values())
+            + "): pass a ROOT with one study's runs"
+        )
 
 
 def _run_record(folder: Path) -> dict[str, Any]:
     if (folder / "run.json").is_file():
-        return json.loads((folder / "run.json").read_text())
-    config = yaml.safe_load((folder / "config_resolved.yaml").read_text())
-    env = dict(config["env"])
-    env["cache_dir"] = None  # a machine's search-index cache: rebuilt where the baselines are played
-    if env.get("catalogue"):  # a real catalogue: named relative to the project where it is inside it
-        env["catalogue"] = recorded_path(env["catalogue"])
-    return {
-        "algo": str(config["algo"]["name"]),
-        "seed": int(config["seed"]),
-        "lr": float(config["algo"]["webshop_module"]["lr"]),
-        "env": env,
-    }
+        record = json.loads((folder / "run.json").read_text())
+    else:
+        config = yaml.safe_load((folder / "config_resolved.yaml").read_text())
+        env = dict(config["env"])
+        env["cache_dir"] = None  # a machine's search-index cache: rebuilt where the baselines are played
+        if env.get("catalogue"):  # a real catalogue: named relative to the project where it is inside it
+            env["catalogue"] = recorded_path(env["catalogue"])
+        record = {"algo": config["algo"]["name"], "seed": config["seed"],
+                  "lr": config["algo"]["webshop_module"]["lr"], "env": env}  # fmt: skip
+    if not isinstance(record, dict):
+        raise TypeError(f"holds {type(record).__name__}, not a run's record")
+    missing = [k for k in ("algo", "seed", "lr", "env") if k not in record]
+    if missing:
+        raise KeyError(f"lacks {missing}")
+    return {"algo": str(record["algo"]), "seed": int(record["seed"]), "lr": float(record["lr"]),
+            "env": dict(record["env"])}  # fmt: skip
 
 
 def copy_runs(runs: list[dict[str, Any]], out: Path) -> None:
@@ -102,9 +139,8 @@ def copy_runs(runs: list[dict[str, Any]], out: Path) -> None:
         target.mkdir(parents=True, exist_ok=True)
         atomic_write_json(target / "run.json", {k: run[k] for k in ("algo", "seed", "lr", "env")})
         for name in RUN_FILES:
-            if (run["folder"] / name).is_file():
-                shutil.copyfile(run["folder"] / name, target / f".{name}.tmp")
-                (target / f".{name}.tmp").replace(target / name)
+            if (run["folder"] / name).is_file():  # whole files only, even with two reports at once
+                atomic_write_bytes(target / name, (run["folder"] / name).read_bytes())
 
 
 # ------------------------------------------------------------------------------------------------ phase 1
@@ -145,29 +181,28 @@ def select_lr(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------------------------ baselines
 
+SHOP_KEYS = ("num_products", "catalogue_seed", "tagger", "search", "query", "split_stops", "step_limit",
+             "reduce_actions", "val_goals", "eval_goals")  # fmt: skip
+
+
+def _shop_key(env: dict[str, Any]) -> dict[str, Any]:
+    """The env settings the baselines are played with (baselines.json's key)."""
+    return {k: env.get(k) for k in SHOP_KEYS}
+
 
 def baselines(runs: list[dict[str, Any]], out: Path) -> dict[str, Any]:
     """Random clicking (3 seeds), the rule baseline and the noise-free expert, per goal, on the runs' test,
     train_eval and the validation goals of their curves; cached in `<out>/baselines.json`."""
     env = runs[0]["env"]
-    names = (
-        "num_products",
-        "catalogue_seed",
-        "tagger",
-        "search",
-        "query",
-        "split_stops",
-        "step_limit",
-        "reduce_actions",
-        "val_goals",
-        "eval_goals",
-    )
-    key = {k: env.get(k) for k in names}
+    key = _shop_key(env)
     path = out / "baselines.json"
-    if path.is_file():
+    try:  # a cache: an unreadable or incomplete one is played again, as one of another shop
         cached = json.loads(path.read_text())
-        if cached.get("key") == key:
+        complete = all(cached["baselines"][split] for split in (*SPLITS, "val")) and cached["goals"]
+        if cached.get("key") == key and complete:
             return cached
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass
     # the shop and its rollouts (seconds to build): a report rebuilt from committed runs reads the cache
     from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert
     from gendgrl.envs.webshop.factory import eval_env, goal_splits, make_shop, query_fn
@@ -303,7 +338,12 @@ def table(rows: dict[str, Any]) -> str:
         if test is None:
             lines.append(f"| {label} | 0 of {row['runs']} finished | — | — | — | — |")
             continue
-        seeds = len(row["seeds"]) if row.get("seeds") is not None else len(test["bought"])  # baselines: runs
+        if row.get("seeds") is None:  # a baseline: its runs
+            seeds = str(len(test["bought"]))
+        elif len(row["seeds"]) < row["runs"]:  # some seeds still running: not silently fewer
+            seeds = f"{len(row['seeds'])} of {row['runs']} finished"
+        else:
+            seeds = str(len(row["seeds"]))
         success = f"{test['success']:.1f}"
         bought = ", ".join(f"{b:.0f}" for b in test["bought"])
         lines.append(f"| {label} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} |")
