@@ -5,8 +5,8 @@ run and the checkpoint to resume; later, the store a run trains on is recorded h
 checkpoint). Nothing here holds training logic, and nothing imports the steps above it.
 
 The run folder (``paths.output_dir``) holds ``results.json``, ``config_resolved.yaml``, ``checkpoints/``,
-``tensorboard/`` and Hydra's ``.hydra/`` and ``train.log``; ``overwrite=true`` removes the first four (the
-current run's Hydra files stay).
+``tensorboard/``, ``curve.json`` and Hydra's ``.hydra/`` and ``train.log``; ``overwrite=true`` removes the
+first five (the current run's Hydra files stay).
 
 Run folders are named by what the run is (conf/hydra/default.yaml): game, dataset, algorithm (or variant),
 then the overrides that set anything else (`overrides_dirname`, the `gendgrl_overrides` resolver), then the
@@ -35,7 +35,9 @@ from gendgrl.errors import ConfigError
 __all__ = ["ConfigError", "RunFolderBusy", "RunStart", "prepare_run_folder"]  # ConfigError: where it was
 log = logging.getLogger(__name__)
 # what a previous run left that a fresh run must not mix with its own (TensorBoard appends event files)
-RUN_ARTIFACTS = ("results.json", "config_resolved.yaml", "checkpoints", "tensorboard", "store.json")
+RUN_ARTIFACTS = (
+    "results.json", "config_resolved.yaml", "checkpoints", "tensorboard", "store.json", "curve.json",
+)  # fmt: skip
 STORE_RECORD = "store.json"  # the store a run trains on: a resumed run must train on the same one
 
 

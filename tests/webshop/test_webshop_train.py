@@ -256,3 +256,43 @@ def test_the_webshop_cpu_study_composes_its_stated_settings(algo):
         assert module.alpha == 4.0 and module.target_update_freq == 100
     if algo == "bcq":
         assert module.threshold == 0.5 and module.target_update_freq == 100
+
+
+def test_the_learning_curve_survives_a_kill_mid_epoch_refuses_a_damaged_file_and_restarts_on_overwrite(
+    tmp_path, catalogue_1k, monkeypatch
+):
+    import signal
+
+    from test_preemption import SignalAtBatch, _train_with
+
+    from gendgrl.callbacks.preemption import Preempted
+
+    run = ["dataset=webshop_reader", "dataset.generate.episodes=6", "dataset.generate.validation_episodes=3",
+           "algo.batch_size=4", "dataset.steps_per_epoch=2", "env.val_goals=2", "env.eval_goals=1",
+           "env.step_limit=4", "final_eval.splits=[test]", "callbacks.early_stopping=null"]  # fmt: skip
+    curve_path = tmp_path / "bc" / "curve.json"
+
+    def epochs_and_updates():
+        points = json.loads(curve_path.read_text())["points"]
+        return [p["epoch"] for p in points], [p["updates"] for p in points]
+
+    with pytest.raises(Preempted):  # a scheduler's notice in the middle of epoch 1
+        _train_with(monkeypatch, webshop_config(tmp_path, catalogue_1k, *run, "trainer.max_epochs=3"),
+                    SignalAtBatch(2, signal.SIGTERM))  # fmt: skip
+    assert epochs_and_updates() == ([0], [2])
+    kept = curve_path.read_text()
+    resume = webshop_config(tmp_path, catalogue_1k, *run, "trainer.max_epochs=3", "ckpt_path=last")
+
+    curve_path.write_text(kept[: len(kept) // 2])  # damaged: its earlier points exist nowhere else
+    last = tmp_path / "bc" / "checkpoints" / "last.ckpt"
+    saved = last.stat().st_mtime_ns
+    with pytest.raises(ConfigError, match=r"curve.json cannot be read .* restore it, or delete it"):
+        train(resume)
+    assert last.stat().st_mtime_ns == saved  # refused before the first update
+
+    curve_path.write_text(kept)
+    train(resume)
+    assert epochs_and_updates() == ([0, 1, 2], [2, 4, 6])  # no point lost, none twice
+
+    train(webshop_config(tmp_path, catalogue_1k, *run, "trainer.max_epochs=1", "overwrite=true"))
+    assert epochs_and_updates() == ([0], [2])  # not the old run's epochs 1 and 2 after the new one's

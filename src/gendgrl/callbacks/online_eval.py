@@ -26,6 +26,7 @@ import numpy as np
 from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 
 from gendgrl.envs import procgen
+from gendgrl.errors import ConfigError
 from gendgrl.utils import atomic_write_json
 
 log = logging.getLogger(__name__)
@@ -35,6 +36,20 @@ def _check_interval(every_n_epochs: int) -> int:
     if int(every_n_epochs) < 1:
         raise ValueError(f"every_n_epochs must be >= 1 (got {every_n_epochs})")
     return int(every_n_epochs)
+
+
+def curve_points(path: Path, before_epoch: int) -> list[dict[str, Any]]:
+    """The points of the learning curve at `path` from epochs before `before_epoch` (the later ones are an
+    earlier run's, or an interrupted epoch's: this run evaluates them again). A curve that cannot be read is
+    refused naming it: its earlier points exist nowhere else."""
+    try:
+        points = json.loads(path.read_text())["points"]
+        return [p for p in points if int(p["epoch"]) < before_epoch]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(
+            f"{path} cannot be read ({type(err).__name__}: {err}), and this resumed run would add to it: "
+            "restore it, or delete it to record the curve from this epoch on (earlier points are lost)"
+        ) from None
 
 
 def evaluates_at(epoch: int, every_n_epochs: int) -> bool:
@@ -49,6 +64,8 @@ class PeriodicEvaluation(L.Callback):
     metrics: ClassVar[tuple[str, ...]] = ()
     #: the metric shown in the progress bar
     prog_bar_metric: ClassVar[str | None] = None
+    #: the learning curve every evaluation is recorded in (subclasses: their `curve_path` argument)
+    curve_path: Path | None = None
 
     def __init__(self, every_n_epochs: int = 1):
         self.every_n_epochs = _check_interval(every_n_epochs)
@@ -73,6 +90,20 @@ class PeriodicEvaluation(L.Callback):
                     f"{name}(monitor={cb.monitor!r}) checks every {interval} epoch(s) but {cb.monitor} is "
                     f"evaluated every {self.every_n_epochs}: {hint}"
                 )
+
+    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        """Before the first update: a curve.json already in the run folder keeps the epochs before this
+        run's first (a fresh run, or `overwrite=true`, starts a new curve; a run resumed from an older
+        checkpoint drops the epochs it trains again), and an unreadable one stops a resumed run here."""
+        if self.curve_path is None or not self.curve_path.exists():
+            return
+        epoch = trainer.current_epoch
+        kept = curve_points(self.curve_path, epoch) if epoch > 0 else []
+        if kept:
+            curve = json.loads(self.curve_path.read_text())
+            atomic_write_json(self.curve_path, {**curve, "points": kept})
+        else:
+            self.curve_path.unlink()
 
     def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         epoch = trainer.current_epoch
@@ -203,9 +234,7 @@ class OnlineEvaluation(PeriodicEvaluation):
         return metrics
 
     def _record(self, pl_module: L.LightningModule, epoch: int, result: procgen.EvalResult, metrics) -> None:
-        points = []
-        if self.curve_path.is_file():
-            points = [p for p in json.loads(self.curve_path.read_text())["points"] if p["epoch"] != epoch]
+        points = curve_points(self.curve_path, epoch) if self.curve_path.is_file() else []
         points.append(
             {
                 "epoch": epoch,

@@ -12,14 +12,13 @@ The interval mechanics (evaluation epochs, monitors that must follow them) are `
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import lightning as L
 
-from gendgrl.callbacks.online_eval import PeriodicEvaluation, batches_done
+from gendgrl.callbacks.online_eval import PeriodicEvaluation, batches_done, curve_points
 from gendgrl.utils import atomic_write_json
 
 
@@ -58,9 +57,8 @@ class WebShopEvaluation(PeriodicEvaluation):
 
     def _record(self, pl_module: L.LightningModule, epoch: int, result: dict, seconds: float) -> None:
         held_out = getattr(pl_module, "held_out_accuracies", None)
-        points = []
-        if self.curve_path.is_file():  # a resumed run replaces the epochs it evaluates again
-            points = [p for p in json.loads(self.curve_path.read_text())["points"] if p["epoch"] != epoch]
+        # a resumed run replaces the epochs it evaluates again
+        points = curve_points(self.curve_path, epoch) if self.curve_path.is_file() else []
         points.append(
             {
                 "epoch": epoch,
