@@ -5,7 +5,7 @@
 #   gendgrl-ppo -m +experiment=ppo_reference hydra/launcher=slurm
 #   gendgrl-report multirun/train/<offline sweep> multirun/ppo/<date>    # PPO drawn beside the offline runs
 # The PPO runs that collected the paper's datasets (seeds 0-2, the same levels) are this experiment too.
-command: gendgrl-ppo  # gendgrl.runs.check_run_config: gendgrl-train stops on it, naming this command
+command: gendgrl-ppo  # gendgrl.config_checks.check_run_config: gendgrl-train stops on it, naming this command
 env:
   splits:
     train: {name: train, start: 0, stop: 200}
