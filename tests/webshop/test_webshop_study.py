@@ -284,3 +284,19 @@ def test_copy_runs_twice_gives_the_same_copies_and_the_same_study(tmp_path):
     assert first[Path("study.json")] == again[Path("study.json")]
     copied = Path("runs/bc/lr5e-05/seed1/results.json")
     assert first[copied] == again[copied] == (runs / "bc" / "lr5e-05" / "seed1" / "results.json").read_bytes()
+
+
+def test_phase_ones_other_rate_is_shown_but_draws_no_verdict(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    _cached_baselines(out, [10.0] * 8, [[0.0] * 8] * 3)
+    make_run(runs, "bc", 5e-5, 0, [30, 30, 30], test=[0.0] * 8)
+    make_run(runs, "bc", 2e-4, 0, [1, 2, 3], test=[90.0] * 8)  # lost on validation, better on test
+    study.main([str(runs), "--select", "--out", str(out)])
+    study.main([str(runs), "--out", str(out)])
+    report = json.loads((out / "study.json").read_text())
+    assert report["verdicts"] == {"bc (lr 5e-05)": "below the rule baseline (intervals apart)"}
+    assert "| bc (lr 0.0002), not chosen in phase 1 | 1 | 90.0 [" in (out / "study.md").read_text()
+    (out / "selection.json").write_text("{")
+    with pytest.raises(SystemExit) as exit_:
+        study.main([str(runs), "--out", str(out)])
+    assert exit_.value.code == 2

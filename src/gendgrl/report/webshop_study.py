@@ -8,7 +8,8 @@ A run is a folder with `curve.json` (the WebShop evaluation's, callbacks/webshop
 `config_resolved.yaml` (or the `run.json` that `--copy-runs` writes beside the copied curve and results); its
 `results.json` once it finished. Each run is found once (the same algorithm, learning rate and seed twice
 would count as two seeds) and all on one shop, else the report stops naming the folders; a damaged file is
-named in one line. The table says how many of a row's runs have finished.
+named in one line. The table says how many of a row's runs have finished. With phase 1's `selection.json`
+in OUT (`--select --out OUT`), a run at the rate not chosen is shown, marked, and draws no verdict.
 
 The rules, fixed before any run (docs/results/webshop_cpu/README.md):
 
@@ -247,7 +248,11 @@ def _interval(per_seed: list[list[float]]) -> dict[str, float]:
     return {"mean": mean, "low": low, "high": high}
 
 
-def summarize(runs: list[dict[str, Any]], lines: dict[str, Any]) -> dict[str, Any]:
+def summarize(
+    runs: list[dict[str, Any]], lines: dict[str, Any], chosen_lr: float | None = None
+) -> dict[str, Any]:
+    """The table's rows; with phase 1's `chosen_lr`, a run at another rate (phase 1's other BC run) is marked
+    `not_chosen`: shown, but no verdict is drawn from it."""
     groups: dict[tuple[str, float], list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
         groups[(run["algo"], run["lr"])].append(run)
@@ -266,6 +271,8 @@ def summarize(runs: list[dict[str, Any]], lines: dict[str, Any]) -> dict[str, An
         finished = [r for r in group if r["results"] is not None]
         label = f"{algo} (lr {lr:g})"
         row: dict[str, Any] = {"seeds": sorted(r["seed"] for r in finished), "runs": len(group)}
+        if chosen_lr is not None and lr != chosen_lr:
+            row["not_chosen"] = True
         for split in SPLITS:
             if not finished:
                 row[split] = None
@@ -300,13 +307,25 @@ def _curve(group: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return curve
 
 
+def _chosen_lr(path: Path) -> float | None:
+    """Phase 1's choice (`--select --out OUT` writes it), None before phase 1 was run with --out."""
+    if not path.is_file():
+        return None
+    try:
+        return float(json.loads(path.read_text())["chosen_lr"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise StudyError(
+            f"{recorded_path(path)}: unreadable ({type(err).__name__}: {err}); rewrite it with --select --out"
+        ) from None
+
+
 def verdicts(rows: dict[str, Any]) -> dict[str, str]:
     rule, random = rows["rule"]["test"], rows["random"]["test"]
     found = {}
     for label, row in rows.items():
         test = row.get("test")
-        if test is None or row.get("seeds") is None:  # a baseline, or no run finished
-            continue
+        if test is None or row.get("seeds") is None or row.get("not_chosen"):  # a baseline, unfinished, or
+            continue  # phase 1's rate that was not chosen
         algo = label.split(" ")[0]
         if algo == "bc":
             if test["low"] > rule["high"]:
@@ -346,7 +365,8 @@ def table(rows: dict[str, Any]) -> str:
             seeds = str(len(row["seeds"]))
         success = f"{test['success']:.1f}"
         bought = ", ".join(f"{b:.0f}" for b in test["bought"])
-        lines.append(f"| {label} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} |")
+        shown = f"{label}, not chosen in phase 1" if row.get("not_chosen") else label
+        lines.append(f"| {shown} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -407,6 +427,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.out is not None and args.out.exists() and not args.out.is_dir():
             raise StudyError(f"--out {args.out}: is a file, not a folder")
         runs = find_runs(args.root)
+        chosen_lr = None if args.select else _chosen_lr(args.out / "selection.json")
         if args.select:
             choice = select_lr(runs)
             print(json.dumps(choice, indent=1))
@@ -420,7 +441,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.copy_runs:
         copy_runs(runs, args.out)
     lines = baselines(runs, args.out)
-    rows = summarize(runs, lines)
+    rows = summarize(runs, lines, chosen_lr)
     found = verdicts(rows)
     text = table(rows) + "\n" + "".join(f"- {label}: {v}\n" for label, v in found.items())
     plot(args.out / "study.png", rows, lines)
