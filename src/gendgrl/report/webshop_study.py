@@ -31,6 +31,7 @@ are played once on the runs' shop and cached in `<out>/baselines.json`, per goal
 from __future__ import annotations
 
 import argparse
+import io
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -404,7 +405,9 @@ def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
     accuracy_ax.set_ylim(0, 1)
     accuracy_ax.legend(fontsize=7, title="step kind", title_fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    image = io.BytesIO()  # written whole (atomically), as the report's other files
+    fig.savefig(image, format="png", dpi=120)
+    atomic_write_bytes(path, image.getvalue())
     plt.close(fig)
 
 
