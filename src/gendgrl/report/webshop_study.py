@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import itertools
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -395,7 +396,7 @@ def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
     score_ax.set_ylabel(f"validation score, {len(lines['goals']['val'])} goals (95% CI)")
     score_ax.legend(fontsize=7)
     bc = [row for label, row in learned.items() if label.startswith("bc ")]
-    for row, style in zip(bc, ("-", ":", "--")):
+    for row, style in zip(bc, itertools.cycle(("-", ":", "--", "-."))):  # every BC rate drawn
         for j, kind in enumerate(KINDS):
             x = [c["updates"] for c in row["curve"] if kind in c["held_out_accuracy"]]
             y = [c["held_out_accuracy"][kind] for c in row["curve"] if kind in c["held_out_accuracy"]]
