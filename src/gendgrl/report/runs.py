@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +31,7 @@ import yaml
 from omegaconf import OmegaConf
 
 import gendgrl  # noqa: F401  (registers the config resolvers the run configs use)
-from gendgrl.utils import atomic_write_json, recorded_path
+from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path
 
 ONLINE = "online"  # the dataset name of runs without one (PPO)
 # Config keys that are never part of a variant: the cell (game, seed), the grouping (algorithm, dataset,
@@ -728,9 +727,8 @@ def copy_run_files(source: Path, target: Path, record: dict[str, Any], names: tu
     target.mkdir(parents=True, exist_ok=True)
     atomic_write_json(target / "run.json", record)
     for name in names:
-        if (source / name).is_file():
-            shutil.copyfile(source / name, target / f".{name}.tmp")
-            (target / f".{name}.tmp").replace(target / name)
+        if (source / name).is_file():  # whole files only, even with two reports at once
+            atomic_write_bytes(target / name, (source / name).read_bytes())
 
 
 def curve_runs(
@@ -738,19 +736,21 @@ def curve_runs(
 ) -> list[dict[str, Any]]:
     """Every run folder under `root` with a `curve.json` that `keep` accepts: its folder, curve, the record
     `run_record(folder)` reads from its config, and its results (None while it runs). A file that cannot
-    be read is an `error` naming the folder."""
+    be read is an `error` naming the file."""
     runs = []
     for curve_path in sorted(Path(root).rglob("curve.json")):
         folder = curve_path.parent
+        reading = curve_path  # the file a damaged run's message names
         try:
             curve = json.loads(curve_path.read_text())
             if not keep(curve):
                 continue
-            record = run_record(folder)
-            results_path = folder / "results.json"
-            results = json.loads(results_path.read_text()) if results_path.is_file() else None
             points = sorted(curve["points"], key=lambda p: p["updates"])
+            reading = folder / ("run.json" if (folder / "run.json").is_file() else "config_resolved.yaml")
+            record = run_record(folder)
+            reading = folder / "results.json"
+            results = json.loads(reading.read_text()) if reading.is_file() else None
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
-            raise error(f"{recorded_path(folder)}: unreadable run ({type(err).__name__}: {err})") from None
+            raise error(f"{recorded_path(reading)}: unreadable run ({type(err).__name__}: {err})") from None
         runs.append({"folder": folder, **record, "curve": curve, "points": points, "results": results})
     return runs

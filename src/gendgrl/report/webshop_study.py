@@ -6,7 +6,12 @@
 
 A run is a folder with `curve.json` (the WebShop evaluation's, callbacks/webshop_eval.py) and
 `config_resolved.yaml` (or the `run.json` that `--copy-runs` writes beside the copied curve and results); its
-`results.json` once it finished. The rules, fixed before any run (docs/results/webshop_cpu/README.md):
+`results.json` once it finished. Each run is found once (the same algorithm, learning rate and seed twice
+would count as two seeds) and all on one shop, else the report stops naming the folders; a damaged file is
+named in one line. The table says how many of a row's runs have finished. With phase 1's `selection.json`
+in OUT (`--select --out OUT`), a run at the rate not chosen is shown, marked, and draws no verdict.
+
+The rules, fixed before any run (docs/results/webshop_cpu/README.md):
 
 - phase 1 (`--select`, reads BC seed 0's curves only, never a test score): each learning rate's plateau is
   the mean validation score over its last PLATEAU_EVALUATIONS evaluations; the higher plateau wins, a tie
@@ -26,6 +31,8 @@ are played once on the runs' shop and cached in `<out>/baselines.json`, per goal
 from __future__ import annotations
 
 import argparse
+import io
+import itertools
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -55,30 +62,73 @@ class StudyError(ValueError):
 
 
 def find_runs(root: Path) -> list[dict[str, Any]]:
-    runs = curve_runs(root, _run_record, StudyError, keep=lambda curve: curve.get("game") == "webshop")
+    webshop = lambda curve: isinstance(curve, dict) and curve.get("game") == "webshop"  # noqa: E731
+    runs = curve_runs(root, _run_record, StudyError, keep=webshop)
     for run in runs:
-        for point in run["points"]:
-            if not isinstance(point.get("return"), int | float) or not isinstance(point.get("returns"), list):
-                raise StudyError(f"{recorded_path(run['folder'])}/curve.json: a point without its scores")
+        _check_files(run)
     if not runs:
         raise StudyError(f"no WebShop run with a curve.json under {recorded_path(root)}")
+    _check_one_study(runs)
     return runs
+
+
+def _check_files(run: dict[str, Any]) -> None:
+    """Every value the report reads from a run's curve and results, so a damaged file is one line naming it
+    before anything is written."""
+    reading = run["folder"] / "curve.json"
+    try:
+        for point in run["points"]:
+            float(point["return"]), float(point["purchase_rate"]), dict(point["held_out_accuracy"])
+            [float(r) for r in point["returns"]]
+        reading = run["folder"] / "results.json"
+        if run["results"] is not None:
+            for split in SPLITS:
+                found = run["results"]["splits"][split]
+                [float(r) for r in found["returns"]]
+                float(found["purchase_rate"]), float(found["success_rate"]), bool(found["never_buys"])
+    except (ValueError, KeyError, TypeError, AttributeError) as err:
+        raise StudyError(f"{recorded_path(reading)}: unreadable run ({type(err).__name__}: {err})") from None
+
+
+def _check_one_study(runs: list[dict[str, Any]]) -> None:
+    """One run per algorithm, learning rate and seed (a run found twice would count as two seeds), all on
+    one shop (the baselines are played on it)."""
+    seen: dict[tuple, Path] = {}
+    for run in runs:
+        key = (run["algo"], float(run["lr"]), int(run["seed"]))
+        if key in seen:
+            raise StudyError(
+                f"{recorded_path(run['folder'])} and {recorded_path(seen[key])} are both {run['algo']} at lr "
+                f"{run['lr']:g}, seed {run['seed']}: pass a ROOT that holds each run once"
+            )
+        seen[key] = run["folder"]
+    shops = {json.dumps(_shop_key(run["env"]), sort_keys=True): run["folder"] for run in runs}
+    if len(shops) > 1:
+        raise StudyError(
+            "the runs are on different shops (env settings differ: "
+            + ", ".join(recorded_path(f) for f in shops.values())
+            + "): pass a ROOT with one study's runs"
+        )
 
 
 def _run_record(folder: Path) -> dict[str, Any]:
     if (folder / "run.json").is_file():
-        return json.loads((folder / "run.json").read_text())
-    config = yaml.safe_load((folder / "config_resolved.yaml").read_text())
-    env = dict(config["env"])
-    env["cache_dir"] = None  # a machine's search-index cache: rebuilt where the baselines are played
-    if env.get("catalogue"):  # a real catalogue: named relative to the project where it is inside it
-        env["catalogue"] = recorded_path(env["catalogue"])
-    return {
-        "algo": str(config["algo"]["name"]),
-        "seed": int(config["seed"]),
-        "lr": float(config["algo"]["webshop_module"]["lr"]),
-        "env": env,
-    }
+        record = json.loads((folder / "run.json").read_text())
+    else:
+        config = yaml.safe_load((folder / "config_resolved.yaml").read_text())
+        env = dict(config["env"])
+        env["cache_dir"] = None  # a machine's search-index cache: rebuilt where the baselines are played
+        if env.get("catalogue"):  # a real catalogue: named relative to the project where it is inside it
+            env["catalogue"] = recorded_path(env["catalogue"])
+        record = {"algo": config["algo"]["name"], "seed": config["seed"],
+                  "lr": config["algo"]["webshop_module"]["lr"], "env": env}  # fmt: skip
+    if not isinstance(record, dict):
+        raise TypeError(f"holds {type(record).__name__}, not a run's record")
+    missing = [k for k in ("algo", "seed", "lr", "env") if k not in record]
+    if missing:
+        raise KeyError(f"lacks {missing}")
+    return {"algo": str(record["algo"]), "seed": int(record["seed"]), "lr": float(record["lr"]),
+            "env": dict(record["env"])}  # fmt: skip
 
 
 def copy_runs(runs: list[dict[str, Any]], out: Path) -> None:
@@ -125,29 +175,30 @@ def select_lr(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------------------------ baselines
 
+# the env settings the baselines depend on; `tag` names the generator's version (conf/env/webshop.yaml)
+SHOP_KEYS = ("catalogue", "num_products", "catalogue_seed", "human_goals", "price_seed", "tag", "tagger",
+             "search", "query", "split_stops", "splits", "step_limit", "reduce_actions", "val_goals",
+             "eval_goals")  # fmt: skip
+
+
+def _shop_key(env: dict[str, Any]) -> dict[str, Any]:
+    """The env settings the baselines are played with (baselines.json's key)."""
+    return {k: env.get(k) for k in SHOP_KEYS}
+
 
 def baselines(runs: list[dict[str, Any]], out: Path) -> dict[str, Any]:
     """Random clicking (3 seeds), the rule baseline and the noise-free expert, per goal, on the runs' test,
     train_eval and the validation goals of their curves; cached in `<out>/baselines.json`."""
     env = runs[0]["env"]
-    names = (
-        "num_products",
-        "catalogue_seed",
-        "tagger",
-        "search",
-        "query",
-        "split_stops",
-        "step_limit",
-        "reduce_actions",
-        "val_goals",
-        "eval_goals",
-    )
-    key = {k: env.get(k) for k in names}
+    key = _shop_key(env)
     path = out / "baselines.json"
-    if path.is_file():
+    try:  # a cache: an unreadable or incomplete one is played again, as one of another shop
         cached = json.loads(path.read_text())
-        if cached.get("key") == key:
+        complete = all(cached["baselines"][split] for split in (*SPLITS, "val")) and cached["goals"]
+        if cached.get("key") == key and complete:
             return cached
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass
     # the shop and its rollouts (seconds to build): a report rebuilt from committed runs reads the cache
     from gendgrl.envs.webshop.expert import ExpertNoise, ScriptedExpert
     from gendgrl.envs.webshop.factory import eval_env, goal_splits, make_shop, query_fn
@@ -192,7 +243,11 @@ def _interval(per_seed: list[list[float]]) -> dict[str, float]:
     return {"mean": mean, "low": low, "high": high}
 
 
-def summarize(runs: list[dict[str, Any]], lines: dict[str, Any]) -> dict[str, Any]:
+def summarize(
+    runs: list[dict[str, Any]], lines: dict[str, Any], chosen_lr: float | None = None
+) -> dict[str, Any]:
+    """The table's rows; with phase 1's `chosen_lr`, a run at another rate (phase 1's other BC run) is marked
+    `not_chosen`: shown, but no verdict is drawn from it."""
     groups: dict[tuple[str, float], list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
         groups[(run["algo"], run["lr"])].append(run)
@@ -211,6 +266,8 @@ def summarize(runs: list[dict[str, Any]], lines: dict[str, Any]) -> dict[str, An
         finished = [r for r in group if r["results"] is not None]
         label = f"{algo} (lr {lr:g})"
         row: dict[str, Any] = {"seeds": sorted(r["seed"] for r in finished), "runs": len(group)}
+        if chosen_lr is not None and lr != chosen_lr:
+            row["not_chosen"] = True
         for split in SPLITS:
             if not finished:
                 row[split] = None
@@ -245,13 +302,25 @@ def _curve(group: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return curve
 
 
+def _chosen_lr(path: Path) -> float | None:
+    """Phase 1's choice (`--select --out OUT` writes it), None before phase 1 was run with --out."""
+    if not path.is_file():
+        return None
+    try:
+        return float(json.loads(path.read_text())["chosen_lr"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise StudyError(
+            f"{recorded_path(path)}: unreadable ({type(err).__name__}: {err}); rewrite it with --select --out"
+        ) from None
+
+
 def verdicts(rows: dict[str, Any]) -> dict[str, str]:
     rule, random = rows["rule"]["test"], rows["random"]["test"]
     found = {}
     for label, row in rows.items():
         test = row.get("test")
-        if test is None or row.get("seeds") is None:  # a baseline, or no run finished
-            continue
+        if test is None or row.get("seeds") is None or row.get("not_chosen"):  # a baseline, unfinished, or
+            continue  # phase 1's rate that was not chosen
         algo = label.split(" ")[0]
         if algo == "bc":
             if test["low"] > rule["high"]:
@@ -283,10 +352,16 @@ def table(rows: dict[str, Any]) -> str:
         if test is None:
             lines.append(f"| {label} | 0 of {row['runs']} finished | — | — | — | — |")
             continue
-        seeds = len(row["seeds"]) if row.get("seeds") is not None else len(test["bought"])  # baselines: runs
+        if row.get("seeds") is None:  # a baseline: its runs
+            seeds = str(len(test["bought"]))
+        elif len(row["seeds"]) < row["runs"]:  # some seeds still running: not silently fewer
+            seeds = f"{len(row['seeds'])} of {row['runs']} finished"
+        else:
+            seeds = str(len(row["seeds"]))
         success = f"{test['success']:.1f}"
         bought = ", ".join(f"{b:.0f}" for b in test["bought"])
-        lines.append(f"| {label} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} |")
+        shown = f"{label}, not chosen in phase 1" if row.get("not_chosen") else label
+        lines.append(f"| {shown} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -314,7 +389,7 @@ def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
     score_ax.set_ylabel(f"validation score, {len(lines['goals']['val'])} goals (95% CI)")
     score_ax.legend(fontsize=7)
     bc = [row for label, row in learned.items() if label.startswith("bc ")]
-    for row, style in zip(bc, ("-", ":", "--")):
+    for row, style in zip(bc, itertools.cycle(("-", ":", "--", "-."))):  # every BC rate drawn
         for j, kind in enumerate(KINDS):
             x = [c["updates"] for c in row["curve"] if kind in c["held_out_accuracy"]]
             y = [c["held_out_accuracy"][kind] for c in row["curve"] if kind in c["held_out_accuracy"]]
@@ -324,7 +399,9 @@ def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
     accuracy_ax.set_ylim(0, 1)
     accuracy_ax.legend(fontsize=7, title="step kind", title_fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    image = io.BytesIO()  # written whole (atomically), as the report's other files
+    fig.savefig(image, format="png", dpi=120)
+    atomic_write_bytes(path, image.getvalue())
     plt.close(fig)
 
 
@@ -347,6 +424,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.out is not None and args.out.exists() and not args.out.is_dir():
             raise StudyError(f"--out {args.out}: is a file, not a folder")
         runs = find_runs(args.root)
+        chosen_lr = None if args.select else _chosen_lr(args.out / "selection.json")
         if args.select:
             choice = select_lr(runs)
             print(json.dumps(choice, indent=1))
@@ -360,7 +438,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.copy_runs:
         copy_runs(runs, args.out)
     lines = baselines(runs, args.out)
-    rows = summarize(runs, lines)
+    rows = summarize(runs, lines, chosen_lr)
     found = verdicts(rows)
     text = table(rows) + "\n" + "".join(f"- {label}: {v}\n" for label, v in found.items())
     plot(args.out / "study.png", rows, lines)
