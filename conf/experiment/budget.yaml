@@ -20,9 +20,11 @@ env:
 # updates per run = 50 x budget.evaluations[algo family], fixed before any curve was seen: the issue's
 # measurements put sampled CQL and IQL at the data's return within 120-240 updates and greedy CQL still
 # rising at 400, so each budget is several times that, as far as the CPU time per update allows
-# (BC 2,000 updates; BCT, DT, BCQ, CQL 1,500; IQL 1,000)
+# (BC 2,000 updates; BCQ, CQL 1,500; IQL 1,000). BCT and DT: 500, cut from 1,500 once BCT's first
+# evaluations measured 7.7 s per update (a batch is 512 windows of 30 frames, 60 times BC's 256 frames):
+# 1,500 would take 3.2 hours per run. 500 updates are 25 passes over the data's windows.
 budget:
-  evaluations: {bc: 40, bct: 30, dt: 30, bcq: 30, cql: 30, iql: 20}
+  evaluations: {bc: 40, bct: 10, dt: 10, bcq: 30, cql: 30, iql: 20}
 algo:
   epochs: ${budget.evaluations.${algo.family}}
 dataset:
