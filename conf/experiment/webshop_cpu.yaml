@@ -5,7 +5,7 @@
 # checkpoint by validation score, then every test and train_eval goal.
 #   phase 1, BC's learning rate on validation goals:
 #     python train.py -m experiment=webshop_cpu algo=bc seed=0 algo.webshop_module.lr=5e-5,2e-4 hydra/launcher=local
-#     python -m gendgrl.report.webshop_study multirun/webshop_cpu --select     # the rule's choice, from curves
+#     python -m gendgrl.report.webshop_study multirun/webshop_cpu --select --out docs/results/webshop_cpu
 #   phase 2, three seeds of each algorithm at the chosen rate (BC seed 0 is phase 1's run, found again):
 #     python train.py -m experiment=webshop_cpu algo.webshop_module.lr=<chosen> hydra/launcher=local
 #     python -m gendgrl.report.webshop_study multirun/webshop_cpu --out docs/results/webshop_cpu --copy-runs

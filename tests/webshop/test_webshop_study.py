@@ -30,7 +30,7 @@ def _points(scores: list[float], goals: int = 5) -> list[dict]:
 def _results(test: list[float], bought: float = 100.0) -> dict:
     split = {"returns": [x / 10 for x in test], "purchase_rate": bought, "success_rate": 0.0,
              "never_buys": bought == 0.0}  # fmt: skip
-    return {"splits": {"test": split, "train": dict(split)}}
+    return {"splits": {"test": split, "train": dict(split)}, "checkpoint": {"global_step": 300}}
 
 
 def make_run(
@@ -78,7 +78,8 @@ def _cached_baselines(out: Path, rule: list[float], random: list[list[float]]) -
         "rule": [{"scores": rule, "bought": [True] * len(rule)}],
         "expert": [{"scores": [100.0] * len(rule), "bought": [True] * len(rule)}],
     }
-    record = {"key": {k: ENV.get(k) for k in names}, "goals": {"val": list(range(5))},
+    goals = {"val": list(range(5)), "test": list(range(len(rule))), "train": list(range(len(rule)))}
+    record = {"key": {k: ENV.get(k) for k in names}, "goals": goals,
               "baselines": {split: played for split in ("test", "train", "val")}}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     (out / "baselines.json").write_text(json.dumps(record))
@@ -111,6 +112,7 @@ def test_the_table_and_verdicts_follow_the_stated_rules(tmp_path):
     assert report["rows"]["rule"]["test"]["mean"] == pytest.approx(np.mean(rule))
     table = (out / "study.md").read_text()
     assert "| bc (lr 5e-05) | 3 | 85.0 [" in table and "| random | 3 |" in table
+    assert table.splitlines()[5].endswith("| 300, 300, 300 |")  # BC's row: each seed's checkpoint
     assert (out / "study.png").stat().st_size > 0
     curve = report["rows"]["bc (lr 5e-05)"]["curve"]
     assert [c["updates"] for c in curve] == [100, 200, 300]
@@ -118,15 +120,53 @@ def test_the_table_and_verdicts_follow_the_stated_rules(tmp_path):
 
 
 def test_bc_inside_the_rules_interval_is_not_separated_and_one_below_is_below(tmp_path):
-    runs, out = tmp_path / "runs", tmp_path / "out"
     rule = [0.0, 100.0] * 20  # 50, wide
-    _cached_baselines(out, rule, [[0.0] * 40] * 3)
-    make_run(runs, "bc", 5e-5, 0, [1, 2, 3], test=[50.0] * 40)
-    make_run(runs / "low", "bc", 2e-4, 0, [1, 2, 3], test=[1.0] * 40)
+    verdicts = {}
+    for name, score in (("inside", 50.0), ("below", 1.0)):
+        runs, out = tmp_path / name / "runs", tmp_path / name / "out"
+        _cached_baselines(out, rule, [[0.0] * 40] * 3)
+        for seed in range(3):
+            make_run(runs, "bc", 5e-5, seed, [1, 2, 3], test=[score] * 40)
+        study.main([str(runs), "--out", str(out)])
+        verdicts[name] = json.loads((out / "study.json").read_text())["verdicts"]["bc (lr 5e-05)"]
+    assert verdicts == {"inside": "not separated from the rule baseline",
+                        "below": "below the rule baseline (intervals apart)"}  # fmt: skip
+
+
+def test_a_verdict_from_fewer_than_three_seeds_is_provisional_and_never_buying_is_named(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    _cached_baselines(out, [50.0] * 40, [[0.0] * 40] * 3)
+    make_run(runs, "bc", 5e-5, 0, [1, 2, 3], test=[0.0] * 40, bought=0.0)
+    make_run(runs, "bc", 5e-5, 1, [1, 2, 3])  # still running
     study.main([str(runs), "--out", str(out)])
-    verdicts = json.loads((out / "study.json").read_text())["verdicts"]
-    assert verdicts["bc (lr 5e-05)"] == "not separated from the rule baseline"
-    assert verdicts["bc (lr 0.0002)"] == "below the rule baseline (intervals apart)"
+    verdict = json.loads((out / "study.json").read_text())["verdicts"]["bc (lr 5e-05)"]
+    assert (
+        verdict
+        == "provisional, 1 of 3 seeds: below the rule baseline (intervals apart) (never buys in a seed)"
+    )
+
+
+def test_two_rates_without_phase_ones_recorded_choice_are_refused(tmp_path, capsys):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    _cached_baselines(out, [50.0] * 40, [[0.0] * 40] * 3)
+    make_run(runs, "bc", 5e-5, 0, [1, 2, 3], test=[50.0] * 40)
+    make_run(runs, "bc", 2e-4, 0, [1, 2, 3], test=[50.0] * 40)
+    with pytest.raises(SystemExit) as exit_:
+        study.main([str(runs), "--out", str(out)])
+    assert exit_.value.code == 2 and "record phase 1's choice first" in capsys.readouterr().err
+    assert not (out / "study.json").exists()
+
+
+def test_the_paired_difference_with_the_rule_is_per_goal(tmp_path):
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    rule = [0.0, 100.0] * 20  # the rule gets every other goal right
+    _cached_baselines(out, rule, [[0.0] * 40] * 3)
+    for seed in range(3):
+        make_run(runs, "bc", 5e-5, seed, [1, 2, 3], test=[r + 1.0 if r == 0 else r for r in rule])
+    study.main([str(runs), "--out", str(out)])
+    paired = json.loads((out / "study.json").read_text())["paired_with_rule"]["bc (lr 5e-05)"]
+    # one point above the rule on half the goals and equal on the rest: 0.5
+    assert paired["mean"] == pytest.approx(0.5) and 0.0 < paired["low"] <= 0.5 <= paired["high"] < 1.0
 
 
 def test_committed_copies_rebuild_the_same_report(tmp_path):
@@ -293,7 +333,9 @@ def test_phase_ones_other_rate_is_shown_but_draws_no_verdict(tmp_path):
     study.main([str(runs), "--select", "--out", str(out)])
     study.main([str(runs), "--out", str(out)])
     report = json.loads((out / "study.json").read_text())
-    assert report["verdicts"] == {"bc (lr 5e-05)": "below the rule baseline (intervals apart)"}
+    assert report["verdicts"] == {
+        "bc (lr 5e-05)": "provisional, 1 of 3 seeds: below the rule baseline (intervals apart)"
+    }
     assert "| bc (lr 0.0002), not chosen in phase 1 | 1 | 90.0 [" in (out / "study.md").read_text()
     (out / "selection.json").write_text("{")
     with pytest.raises(SystemExit) as exit_:

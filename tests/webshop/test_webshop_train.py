@@ -296,3 +296,40 @@ def test_the_learning_curve_survives_a_kill_mid_epoch_refuses_a_damaged_file_and
 
     train(webshop_config(tmp_path, catalogue_1k, *run, "trainer.max_epochs=1", "overwrite=true"))
     assert epochs_and_updates() == ([0], [2])  # not the old run's epochs 1 and 2 after the new one's
+
+
+def test_held_out_accuracy_says_where_the_greedy_choice_went_for_every_algorithm(tmp_path, catalogue_1k):
+    import lightning as L
+    from hydra.utils import instantiate
+
+    from gendgrl.algos.webshop import WebShopBCQ
+    from gendgrl.data.webshop_episodes import STEP_KINDS
+
+    cfg = webshop_config(tmp_path, catalogue_1k, "dataset=webshop_reader", "dataset.generate.episodes=6",
+                         "dataset.generate.validation_episodes=3", "algo.batch_size=4")  # fmt: skip
+    data = instantiate(cfg.dataset, _convert_="all")
+    data.setup()
+    module = WebShopBCQ(encoder="tiny", lr=1e-3)  # BCQ: held-out accuracies are no longer BC's alone
+    trainer = L.Trainer(max_epochs=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, accelerator="cpu")  # fmt: skip
+    trainer.fit(module, datamodule=data)
+    logged = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    assert 0.0 <= logged["val/accuracy_product"] <= 1.0 and logged["val/steps_product"] >= 3
+    assert 0.0 <= logged["val/chose_next_on_product"] <= 1.0
+
+    def always_next(batch):  # a policy that pages on every results page: the failure the diagnosis names
+        kinds = batch["action_kinds"].float()
+        is_next = (kinds == STEP_KINDS.index("next")).float()
+        rows = torch.split(is_next, batch["sizes"].tolist())
+        return torch.nn.utils.rnn.pad_sequence(list(rows), batch_first=True, padding_value=-1.0)
+
+    module.acting_scores = always_next
+    module._held_out = None
+    values = module.held_out_accuracies()
+    pages_with_next = sum(
+        1 for t in data.validation_transitions
+        if t["kind"] == STEP_KINDS.index("product") and STEP_KINDS.index("next") in t["action_kinds"]
+    )  # fmt: skip
+    assert values["accuracy_product"] == 0.0
+    assert values["chose_next_on_product"] == pytest.approx(pages_with_next / values["steps_product"])
+    assert pages_with_next > 0

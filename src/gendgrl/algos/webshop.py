@@ -171,53 +171,13 @@ class TextChoiceMixin:
         schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda step: max(0.0, 1.0 - step / total))
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
 
-
-def _labels(batch: dict[str, torch.Tensor]) -> torch.Tensor:
-    return batch["labels"].long()
-
-
-class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
-    def __init__(
-        self,
-        encoder: str = "minilm",
-        lr: float = 5e-5,
-        action_selection: str = "sample",
-        lr_schedule: str = "linear",
-        weight_decay: float = 0.0,
-        step_schedule: str = "lightning",
-        rollout_action_tokens: int = MAX_ACTION_TOKENS,
-        encoder_layers: int | None = None,
-    ):
-        # num_actions=1: the base keeps every 1-output Linear (the score heads) in fp32 under autocast
-        super().__init__(num_actions=1, lr=lr, action_selection="greedy")
-        self.save_hyperparameters()
-        self.init_text(
-            encoder,
-            action_selection,
-            lr_schedule,
-            weight_decay,
-            step_schedule,
-            rollout_action_tokens,
-            encoder_layers,
-        )
-        self.action_selection = action_selection
-        self.network = self.scorer(("policy",))
-
-    def acting_scores(self, batch):
-        return self.network(batch)["policy"]
-
-    def compute_loss(self, batch):
-        log_probs = F.log_softmax(self.acting_scores(batch).float(), dim=1)
-        loss = F.nll_loss(log_probs, _labels(batch))
-        correct = log_probs.argmax(1) == _labels(batch)
-        if "kinds" in batch:
-            self.count_kind_choices(batch["kinds"], correct)
-        return {"loss": loss, "accuracy": correct.float().mean()}
-
     # ----- choice accuracy per kind of step (product, next, option, buy, ...) ---------------------------
-    # The overall accuracy hides a policy that learns the buttons and never a product (issue 31): the
-    # epoch's accuracy on each kind of labelled step is logged as train/accuracy_<kind>, with its count
-    # (train/steps_<kind>), and on the held-out demonstrations of validation goals as val/accuracy_<kind>.
+    # The overall accuracy hides a policy that learns the buttons and never a product: the epoch's accuracy
+    # on each kind of labelled step is logged as train/accuracy_<kind> (BC, with its count
+    # train/steps_<kind>), and for every algorithm on the held-out demonstrations of validation goals as
+    # val/accuracy_<kind>, with what the greedy choice was where it missed: `next >` on a results page
+    # whose label is a product (val/chose_next_on_product), `buy now` on an item page whose label is an
+    # option (val/chose_buy_on_option). Those are the two ways a page-only policy fails to shop.
     def count_kind_choices(self, kinds: torch.Tensor, correct: torch.Tensor) -> None:
         counts = getattr(self, "_kind_counts", None)
         if counts is None:
@@ -261,18 +221,76 @@ class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
         training_counts, self._kind_counts = getattr(self, "_kind_counts", None), None  # the epoch's own
         was_training = self.training
         self.eval()
+        misses = {pair: [0, 0] for pair in MISSES}  # (label kind, chosen kind) -> [chosen, steps]
         for batch in datamodule.validation_batches():
             batch = {k: v.to(self.device) for k, v in batch.items()}
-            correct = self.acting_scores(batch).float().argmax(1) == _labels(batch)
-            self.count_kind_choices(batch["kinds"], correct)
+            chosen = self.acting_scores(batch).float().argmax(1)
+            self.count_kind_choices(batch["kinds"], chosen == _labels(batch))
+            if batch.get("action_kinds") is not None and len(batch["action_kinds"]):
+                offsets = torch.cumsum(batch["sizes"], 0) - batch["sizes"]
+                chosen_kinds = batch["action_kinds"][offsets + chosen].cpu()
+                for label, chose in MISSES:
+                    on = batch["kinds"].cpu() == STEP_KINDS.index(label)
+                    misses[(label, chose)][0] += int((chosen_kinds[on] == STEP_KINDS.index(chose)).sum())
+                    misses[(label, chose)][1] += int(on.sum())
         self.train(was_training)
         values = self.kind_accuracies()
         self._kind_counts = training_counts
         steps = {k[len("steps_") :]: v for k, v in values.items() if k.startswith("steps_")}
         right = sum(values[f"accuracy_{kind}"] * n for kind, n in steps.items())
         values = {**values, "accuracy": right / sum(steps.values())} if steps else values
+        for (label, chose), (n, total) in misses.items():
+            if total:
+                values[f"chose_{chose}_on_{label}"] = n / total
         self._held_out = (now, values)
         return dict(values)
+
+
+# the misses held_out_accuracies counts: (the label's kind, the kind of the greedy choice)
+MISSES = (("product", "next"), ("option", "buy"))
+
+
+def _labels(batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    return batch["labels"].long()
+
+
+class WebShopBC(TextChoiceMixin, OfflineAlgorithm):
+    def __init__(
+        self,
+        encoder: str = "minilm",
+        lr: float = 5e-5,
+        action_selection: str = "sample",
+        lr_schedule: str = "linear",
+        weight_decay: float = 0.0,
+        step_schedule: str = "lightning",
+        rollout_action_tokens: int = MAX_ACTION_TOKENS,
+        encoder_layers: int | None = None,
+    ):
+        # num_actions=1: the base keeps every 1-output Linear (the score heads) in fp32 under autocast
+        super().__init__(num_actions=1, lr=lr, action_selection="greedy")
+        self.save_hyperparameters()
+        self.init_text(
+            encoder,
+            action_selection,
+            lr_schedule,
+            weight_decay,
+            step_schedule,
+            rollout_action_tokens,
+            encoder_layers,
+        )
+        self.action_selection = action_selection
+        self.network = self.scorer(("policy",))
+
+    def acting_scores(self, batch):
+        return self.network(batch)["policy"]
+
+    def compute_loss(self, batch):
+        log_probs = F.log_softmax(self.acting_scores(batch).float(), dim=1)
+        loss = F.nll_loss(log_probs, _labels(batch))
+        correct = log_probs.argmax(1) == _labels(batch)
+        if "kinds" in batch:
+            self.count_kind_choices(batch["kinds"], correct)
+        return {"loss": loss, "accuracy": correct.float().mean()}
 
 
 class TextQLearning(TextChoiceMixin, QLearningAlgorithm):

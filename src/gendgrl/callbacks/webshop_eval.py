@@ -5,8 +5,8 @@ Every `every_n_epochs`-th epoch the policy plays each of the first `goals` goals
 reward x 100, what ModelCheckpoint / EarlyStopping in conf/callbacks monitor) and `val/success_rate`.
 The same goals at every evaluation, and the policy's sampling reseeded each time, so epochs compare fairly.
 With `curve_path` every evaluation is also appended to a learning curve (`curve.json`, rewritten atomically):
-updates, time, score, success and purchase rates, each goal's reward, and BC's choice accuracy per kind of
-step on the held-out demonstrations (`held_out_accuracies`; the same values it logs as `val/accuracy_*`).
+updates, time, score, success and purchase rates, each goal's reward, and the model's choice accuracy per
+kind of step on the held-out demonstrations (`held_out_accuracies`; the values it logs as `val/accuracy_*`).
 The interval mechanics (evaluation epochs, monitors that must follow them) are `PeriodicEvaluation`'s.
 """
 

@@ -53,6 +53,7 @@ def build_transitions(episodes: list[WebShopEpisode], seed: int = 0) -> list[dic
                 "state": e.states[i], "actions": actions, "label": label, "reward": float(e.rewards[i]),
                 "next_state": e.states[nxt], "next_actions": e.available_actions[nxt] or actions,
                 "done": float(i == last), "kind": STEP_KINDS.index(step_kind(actions[label])),
+                "action_kinds": [STEP_KINDS.index(step_kind(a)) for a in actions],
             })  # fmt: skip
     return transitions
 
@@ -92,6 +93,10 @@ class _Batches:
             batch["next_sizes"] = torch.tensor([len(t["next_actions"]) for t in items])
         batch["labels"] = torch.tensor([t["label"] for t in items])
         batch["kinds"] = torch.tensor([t["kind"] for t in items])  # STEP_KINDS of the labels
+        # STEP_KINDS of every candidate action, flat as action_ids: what kind of action a policy chose
+        batch["action_kinds"] = torch.tensor(
+            [k for t in items for k in t.get("action_kinds", ())], dtype=torch.long
+        )
         batch["rewards"] = torch.tensor([t["reward"] for t in items], dtype=torch.float32)
         batch["dones"] = torch.tensor([t["done"] for t in items], dtype=torch.float32)
         return batch

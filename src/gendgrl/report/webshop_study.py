@@ -49,9 +49,11 @@ RUN_FILES = ("curve.json", "results.json")
 PLATEAU_EVALUATIONS = 3  # phase 1: the plateau is the mean of the last 3 validation scores (300 updates)
 PAPER_LR = 5e-5
 BUYS = 50.0  # % of test episodes ended by a purchase, in every seed
+SEEDS = 3  # a verdict from fewer finished seeds is marked provisional
 SPLITS = ("test", "train")  # results.json's names: train = the train_eval goals
 BASELINE_SEEDS = (0, 1, 2)
 KINDS = ("product", "option", "next", "buy")  # held-out accuracies drawn
+MISSES = ("chose_next_on_product", "chose_buy_on_option")  # the greedy choice where the label was not
 
 
 class StudyError(ValueError):
@@ -278,6 +280,11 @@ def summarize(
             never = [bool(r["results"]["splits"][split]["never_buys"]) for r in finished]
             row[split] = {**_interval(per_seed), "bought": bought, "success": float(np.mean(success)),
                           "never_buys": never}  # fmt: skip
+        # the update each seed's evaluated checkpoint was saved at (the best by validation): a run that scored
+        # the same at every validation keeps its first
+        row["checkpoint_updates"] = [
+            (r["results"].get("checkpoint") or {}).get("global_step") for r in finished
+        ]
         row["curve"] = _curve(group)
         rows[label] = row
     return rows
@@ -291,8 +298,9 @@ def _curve(group: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for updates in shared:
         points = [next(p for p in r["points"] if p["updates"] == updates) for r in group]
         accuracy = {}
-        for kind in KINDS:
-            values = [p["held_out_accuracy"].get(f"accuracy_{kind}") for p in points]
+        for kind in (*KINDS, *MISSES):  # accuracies, then what the greedy choice was where it missed
+            key = kind if kind.startswith("chose_") else f"accuracy_{kind}"
+            values = [p["held_out_accuracy"].get(key) for p in points]
             values = [v for v in values if v is not None]
             if values:
                 accuracy[kind] = float(np.mean(values))
@@ -315,6 +323,7 @@ def _chosen_lr(path: Path) -> float | None:
 
 
 def verdicts(rows: dict[str, Any]) -> dict[str, str]:
+    """The stated rules' verdicts; one drawn from fewer than SEEDS finished seeds says it is provisional."""
     rule, random = rows["rule"]["test"], rows["random"]["test"]
     found = {}
     for label, row in rows.items():
@@ -329,6 +338,8 @@ def verdicts(rows: dict[str, Any]) -> dict[str, str]:
                 found[label] = "below the rule baseline (intervals apart)"
             else:
                 found[label] = "not separated from the rule baseline"
+            if any(test["never_buys"]):
+                found[label] += " (never buys in a seed)"
         else:
             buys = all(b > BUYS for b in test["bought"])
             above = test["low"] > random["high"]
@@ -338,19 +349,36 @@ def verdicts(rows: dict[str, Any]) -> dict[str, str]:
                 f"{'above' if above else 'not above'} random clicking"
                 + (" (never buys in a seed)" if any(test["never_buys"]) else "")
             )
+        if len(row["seeds"]) < SEEDS:
+            found[label] = f"provisional, {len(row['seeds'])} of {SEEDS} seeds: {found[label]}"
     return found
+
+
+def paired_with_rule(runs: list[dict[str, Any]], lines: dict[str, Any]) -> dict[str, Any]:
+    """A secondary number, no verdict: per (algorithm, rate), the mean over test goals of the run's score
+    minus the rule's on the same goal, with its two-level 95% interval (seeds, then goals)."""
+    rule = dict(zip(lines["goals"]["test"], lines["baselines"]["test"]["rule"][0]["scores"], strict=True))
+    groups: dict[str, list[list[float]]] = defaultdict(list)
+    for run in runs:
+        if run["results"] is None:
+            continue
+        split = run["results"]["splits"]["test"]
+        goals = split.get("goal_indices") or lines["goals"]["test"]
+        differences = [x * 10 - rule[g] for x, g in zip(split["returns"], goals, strict=True) if g in rule]
+        groups[f"{run['algo']} (lr {run['lr']:g})"].append(differences)
+    return {label: _interval(per_seed) for label, per_seed in sorted(groups.items())}
 
 
 def table(rows: dict[str, Any]) -> str:
     lines = [
         "| policy | seeds | test score [95% CI] | test success % | test bought % "
-        "| train_eval score [95% CI] |",
-        "|---|---|---|---|---|---|",
+        "| train_eval score [95% CI] | checkpoint (updates) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for label, row in rows.items():
         test, train = row.get("test"), row.get("train")
         if test is None:
-            lines.append(f"| {label} | 0 of {row['runs']} finished | — | — | — | — |")
+            lines.append(f"| {label} | 0 of {row['runs']} finished | — | — | — | — | — |")
             continue
         if row.get("seeds") is None:  # a baseline: its runs
             seeds = str(len(test["bought"]))
@@ -361,7 +389,8 @@ def table(rows: dict[str, Any]) -> str:
         success = f"{test['success']:.1f}"
         bought = ", ".join(f"{b:.0f}" for b in test["bought"])
         shown = f"{label}, not chosen in phase 1" if row.get("not_chosen") else label
-        lines.append(f"| {shown} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} |")
+        chosen = ", ".join(str(u) for u in row.get("checkpoint_updates") or [] if u is not None) or "—"
+        lines.append(f"| {shown} | {seeds} | {_ci(test)} | {success} | {bought} | {_ci(train)} | {chosen} |")
     return "\n".join(lines) + "\n"
 
 
@@ -376,7 +405,7 @@ def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
     import matplotlib.pyplot as plt
 
     learned = {label: row for label, row in rows.items() if row.get("curve")}
-    fig, (score_ax, accuracy_ax) = plt.subplots(1, 2, figsize=(9.0, 3.4))
+    fig, (score_ax, accuracy_ax, miss_ax) = plt.subplots(1, 3, figsize=(13.0, 3.4))
     for i, (label, row) in enumerate(learned.items()):
         x = [c["updates"] for c in row["curve"]]
         score_ax.plot(x, [c["mean"] for c in row["curve"]], color=f"C{i}", label=label)
@@ -398,6 +427,15 @@ def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
     accuracy_ax.set_ylabel("BC's held-out choice accuracy")
     accuracy_ax.set_ylim(0, 1)
     accuracy_ax.legend(fontsize=7, title="step kind", title_fontsize=7)
+    for i, (label, row) in enumerate(learned.items()):  # every algorithm: where its greedy choice went
+        for miss, style in zip(MISSES, ("-", ":")):
+            x = [c["updates"] for c in row["curve"] if miss in c["held_out_accuracy"]]
+            y = [c["held_out_accuracy"][miss] for c in row["curve"] if miss in c["held_out_accuracy"]]
+            miss_ax.plot(x, y, color=f"C{i}", linestyle=style, label=f"{label}: {miss.replace('_', ' ')}")
+    miss_ax.set_xlabel("updates")
+    miss_ax.set_ylabel("share of held-out steps")
+    miss_ax.set_ylim(0, 1)
+    miss_ax.legend(fontsize=6)
     fig.tight_layout()
     image = io.BytesIO()  # written whole (atomically), as the report's other files
     fig.savefig(image, format="png", dpi=120)
@@ -425,6 +463,13 @@ def main(argv: list[str] | None = None) -> None:
             raise StudyError(f"--out {args.out}: is a file, not a folder")
         runs = find_runs(args.root)
         chosen_lr = None if args.select else _chosen_lr(args.out / "selection.json")
+        rates = sorted({run["lr"] for run in runs})
+        if not args.select and chosen_lr is None and len(rates) > 1:
+            raise StudyError(
+                f"the runs are at {len(rates)} learning rates ({', '.join(f'{r:g}' for r in rates)}) and "
+                f"{recorded_path(args.out / 'selection.json')} does not exist: record phase 1's choice "
+                f"first (python -m gendgrl.report.webshop_study {args.root} --select --out {args.out})"
+            )
         if args.select:
             choice = select_lr(runs)
             print(json.dumps(choice, indent=1))
@@ -440,9 +485,12 @@ def main(argv: list[str] | None = None) -> None:
     lines = baselines(runs, args.out)
     rows = summarize(runs, lines, chosen_lr)
     found = verdicts(rows)
+    paired = paired_with_rule(runs, lines)
     text = table(rows) + "\n" + "".join(f"- {label}: {v}\n" for label, v in found.items())
+    text += "\nTest score minus the rule baseline's on the same goal (a secondary number, no verdict):\n"
+    text += "".join(f"- {label}: {_ci(d)}\n" for label, d in paired.items())
     plot(args.out / "study.png", rows, lines)
-    atomic_write_json(args.out / "study.json", {"rows": rows, "verdicts": found})
+    atomic_write_json(args.out / "study.json", {"rows": rows, "verdicts": found, "paired_with_rule": paired})
     atomic_write_bytes(args.out / "study.md", text.encode())
     print(text, end="")
 
