@@ -423,6 +423,9 @@ def plot(path: Path, rows: dict[str, Any], lines: dict[str, Any]) -> None:
             x = [c["updates"] for c in row["curve"] if kind in c["held_out_accuracy"]]
             y = [c["held_out_accuracy"][kind] for c in row["curve"] if kind in c["held_out_accuracy"]]
             accuracy_ax.plot(x, y, color=f"C{j}", linestyle=style, label=kind if row is bc[0] else None)
+    bc_labels = [label for label in learned if label.startswith("bc ")]
+    styles = zip(bc_labels, itertools.cycle(("solid", "dotted", "dashed", "dash-dot")))
+    accuracy_ax.set_title("; ".join(f"{style}: {label}" for label, style in styles), fontsize=7)
     accuracy_ax.set_xlabel("updates")
     accuracy_ax.set_ylabel("BC's held-out choice accuracy")
     accuracy_ax.set_ylim(0, 1)
