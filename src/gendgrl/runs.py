@@ -30,9 +30,8 @@ from typing import Any, NamedTuple
 
 from omegaconf import DictConfig, OmegaConf
 
-from gendgrl.errors import ConfigError
+from gendgrl.errors import ConfigError  # also imported from here, where it was defined before
 
-__all__ = ["ConfigError", "RunFolderBusy", "RunStart", "prepare_run_folder"]  # ConfigError: where it was
 log = logging.getLogger(__name__)
 # what a previous run left that a fresh run must not mix with its own (TensorBoard appends event files)
 RUN_ARTIFACTS = (
