@@ -38,13 +38,13 @@ def _check_interval(every_n_epochs: int) -> int:
     return int(every_n_epochs)
 
 
-def curve_points(path: Path, before_epoch: int) -> list[dict[str, Any]]:
-    """The points of the learning curve at `path` from epochs before `before_epoch` (the later ones are an
+def read_curve(path: Path, before_epoch: int) -> dict[str, Any]:
+    """The learning curve at `path`, keeping the points of epochs before `before_epoch` (the later ones are an
     earlier run's, or an interrupted epoch's: this run evaluates them again). A curve that cannot be read is
     refused naming it: its earlier points exist nowhere else."""
     try:
-        points = json.loads(path.read_text())["points"]
-        return [p for p in points if int(p["epoch"]) < before_epoch]
+        curve = json.loads(path.read_text())
+        return {**curve, "points": [p for p in curve["points"] if int(p["epoch"]) < before_epoch]}
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise ConfigError(
             f"{path} cannot be read ({type(err).__name__}: {err}), and this resumed run would add to it: "
@@ -98,12 +98,17 @@ class PeriodicEvaluation(L.Callback):
         if self.curve_path is None or not self.curve_path.exists():
             return
         epoch = trainer.current_epoch
-        kept = curve_points(self.curve_path, epoch) if epoch > 0 else []
-        if kept:
-            curve = json.loads(self.curve_path.read_text())
-            atomic_write_json(self.curve_path, {**curve, "points": kept})
+        curve = read_curve(self.curve_path, epoch) if epoch > 0 else {"points": []}
+        if curve["points"]:
+            atomic_write_json(self.curve_path, curve)
         else:
             self.curve_path.unlink()
+
+    def record_point(self, header: dict[str, Any], point: dict[str, Any]) -> None:
+        """Add this evaluation's `point` to the curve (rewritten atomically, under `header`), in place of any
+        point of its epoch or a later one."""
+        kept = read_curve(self.curve_path, point["epoch"])["points"] if self.curve_path.is_file() else []
+        atomic_write_json(self.curve_path, {**header, "points": [*kept, point]})
 
     def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         epoch = trainer.current_epoch
@@ -234,8 +239,9 @@ class OnlineEvaluation(PeriodicEvaluation):
         return metrics
 
     def _record(self, pl_module: L.LightningModule, epoch: int, result: procgen.EvalResult, metrics) -> None:
-        points = curve_points(self.curve_path, epoch) if self.curve_path.is_file() else []
-        points.append(
+        split = {"name": self.split.name, "start": self.split.start, "stop": self.split.stop}
+        self.record_point(
+            {"game": self.game, "split": split},
             {
                 "epoch": epoch,
                 # batches trained on when this evaluation ran (global_step would count each of IQL's 4
@@ -247,8 +253,5 @@ class OnlineEvaluation(PeriodicEvaluation):
                 "normalized_return": metrics["val/normalized_return"],
                 "returns": [float(r) for r in result.returns],
                 "distinct_trajectories": result.distinct_trajectories,
-            }
+            },
         )
-        points.sort(key=lambda p: p["epoch"])
-        split = {"name": self.split.name, "start": self.split.start, "stop": self.split.stop}
-        atomic_write_json(self.curve_path, {"game": self.game, "split": split, "points": points})

@@ -18,8 +18,7 @@ from typing import Any
 
 import lightning as L
 
-from gendgrl.callbacks.online_eval import PeriodicEvaluation, batches_done, curve_points
-from gendgrl.utils import atomic_write_json
+from gendgrl.callbacks.online_eval import PeriodicEvaluation, batches_done
 
 
 class WebShopEvaluation(PeriodicEvaluation):
@@ -57,9 +56,8 @@ class WebShopEvaluation(PeriodicEvaluation):
 
     def _record(self, pl_module: L.LightningModule, epoch: int, result: dict, seconds: float) -> None:
         held_out = getattr(pl_module, "held_out_accuracies", None)
-        # a resumed run replaces the epochs it evaluates again
-        points = curve_points(self.curve_path, epoch) if self.curve_path.is_file() else []
-        points.append(
+        self.record_point(
+            {"game": "webshop", "split": {"name": self.split}},
             {
                 "epoch": epoch,
                 "updates": batches_done(pl_module),  # batches trained on (optimizer steps x accumulation)
@@ -71,9 +69,5 @@ class WebShopEvaluation(PeriodicEvaluation):
                 "returns": [float(r) * 100 for r in result["rewards"]],  # each goal's reward x 100
                 "goal_indices": list(result["goal_indices"]),
                 "held_out_accuracy": held_out() if callable(held_out) else {},
-            }
-        )
-        points.sort(key=lambda p: p["epoch"])
-        atomic_write_json(
-            self.curve_path, {"game": "webshop", "split": {"name": self.split}, "points": points}
+            },
         )
