@@ -52,6 +52,10 @@ final_eval:
   # data = the "train" split draws from the training levels the data covers (recorded in results.json);
   # split = from all of env.splits.train, seen or not (the official code)
   train_levels: data
+  # a second evaluation of the same checkpoint on the same splits and levels by one rule for every method
+  # (greedy | sample | epsilon_greedy), recorded beside the first as results.json "also_evaluated": a
+  # comparison of methods whose own rules differ can then also be read under one rule (docs/protocol.md)
+  also_action_selection: null
 # the action rule of every evaluation (validation and final; docs/protocol.md row 23): auto = each
 # algorithm's own (algo.module.action_selection), except on data from one level, where every method samples
 # from the softmax of its scores (a deterministic rule there replays one trajectory); algorithm | greedy |

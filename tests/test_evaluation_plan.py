@@ -112,6 +112,31 @@ def test_cql_on_one_level_samples_on_every_split(tmp_path):
     assert {s["action_selection"] for s in results["splits"].values()} == {"sample"}
 
 
+def test_a_second_rule_evaluates_the_same_checkpoint_on_the_same_levels(tmp_path):
+    results = train(
+        tiny_config(
+            tmp_path,
+            "algo=cql",
+            "final_eval.episodes=6",
+            "final_eval.splits=[train,test]",
+            "final_eval.also_action_selection=sample",
+        )
+    )
+    first, also = results["splits"], results["also_evaluated"]
+    assert results["evaluation"]["action_selection"] == "greedy" and also["action_selection"] == "sample"
+    assert not also["same_as_first"] and set(also["splits"]) == set(first) == {"train", "test"}
+    for name, split in also["splits"].items():
+        assert split["action_selection"] == "sample" and split["levels"] == first[name]["levels"]
+    assert also["generalization_gap"]["return"] == pytest.approx(
+        also["splits"]["train"]["mean"] - also["splits"]["test"]["mean"]
+    )
+
+
+def test_a_second_rule_that_is_the_runs_own_is_not_played_twice(tmp_path):
+    results = train(tiny_config(tmp_path, "final_eval.episodes=4", "final_eval.also_action_selection=sample"))
+    assert results["also_evaluated"] == {"action_selection": "sample", "same_as_first": True}
+
+
 def test_data_that_misses_the_train_split_is_refused_before_training(tmp_path):
     cfg = tiny_config(
         tmp_path, "dataset.synthetic.levels={start:7,stop:8}", "env.splits.train={start:0,stop:5}"

@@ -205,6 +205,11 @@ SCHEMA: dict[str, Rule] = {
     "final_eval.train_levels": Choice(
         TRAIN_LEVELS, "data: the training levels the data covers; split: all of env.splits.train"
     ),
+    "final_eval.also_action_selection": Choice(
+        ACTION_SELECTION,
+        "a second final evaluation of the same checkpoint, on the same splits and levels, by this rule",
+        null="none",
+    ),
     "eval_action_selection": Choice(
         EVAL_ACTION_SELECTION, "auto: each algorithm's own, sampling on one level; or one rule for all"
     ),

@@ -166,6 +166,7 @@ def _final_evaluation(
         splits = evaluate_splits(
             module, cfg, list(cfg.final_eval.splits), cfg.final_eval.episodes, train_levels=train_levels
         )
+        also = _also_evaluated(cfg, module, plan, train_levels)
     loss_growth = next(c for c in trainer.callbacks if isinstance(c, LossGrowth))
     return {
         "schema_version": 1,
@@ -193,6 +194,33 @@ def _final_evaluation(
         "stopped_early": bool(getattr(trainer.early_stopping_callback, "stopped_epoch", 0)),
         "loss_growth": loss_growth.record(),
         **({"evaluation": plan} if plan is not None else {}),
+        "splits": splits,
+        "generalization_gap": generalization_gap(splits),
+        **({"also_evaluated": also} if also is not None else {}),
+    }
+
+
+def _also_evaluated(
+    cfg: DictConfig, module: Any, plan: dict | None, train_levels: list[int] | None
+) -> dict[str, Any] | None:
+    """`final_eval.also_action_selection`: the same checkpoint, splits and levels (the same seeds) under a
+    second rule. A rule that is already the run's own is not played twice."""
+    rule = cfg.final_eval.get("also_action_selection")
+    if rule is None or plan is None or not hasattr(module, "action_selection"):
+        return None
+    if rule == plan["action_selection"]:
+        return {"action_selection": rule, "same_as_first": True}
+    first = module.action_selection
+    module.action_selection = rule
+    try:
+        splits = evaluate_splits(
+            module, cfg, list(cfg.final_eval.splits), cfg.final_eval.episodes, train_levels=train_levels
+        )
+    finally:
+        module.action_selection = first
+    return {
+        "action_selection": rule,
+        "same_as_first": False,
         "splits": splits,
         "generalization_gap": generalization_gap(splits),
     }
