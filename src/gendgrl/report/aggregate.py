@@ -89,12 +89,43 @@ def hierarchical_interval(episodes_per_seed: list[np.ndarray], resamples: int = 
     k = len(episodes_per_seed)
     means = np.empty(resamples)
     for b in range(resamples):
+        means[b] = _resampled_mean(rng, episodes_per_seed, rng.integers(k, size=k))
+    return _center_and_bounds(episodes_per_seed, means)
+
+
+def hierarchical_difference_interval(
+    first_per_seed: list[np.ndarray],
+    second_per_seed: list[np.ndarray],
+    resamples: int = 2000,
+    seed: int = 0,
+):
+    """Mean over seeds of each seed's `first` mean minus its `second` mean (a run's train - test gap), and
+    its 95% interval: resampling seeds (the same seeds for both, so a run's two evaluations stay paired),
+    then each side's episodes within each picked seed, independently."""
+    if len(first_per_seed) != len(second_per_seed):
+        raise ValueError(f"{len(first_per_seed)} seeds against {len(second_per_seed)}: pair each seed's two")
+    rng = np.random.default_rng(seed)
+    k = len(first_per_seed)
+    differences = np.empty(resamples)
+    for b in range(resamples):
         picked = rng.integers(k, size=k)
-        means[b] = np.mean(
-            [rng.choice(episodes_per_seed[i], len(episodes_per_seed[i])).mean() for i in picked]
+        differences[b] = _resampled_mean(rng, first_per_seed, picked) - _resampled_mean(
+            rng, second_per_seed, picked
         )
-    center = float(np.mean([e.mean() for e in episodes_per_seed]))
-    return center, float(np.quantile(means, 0.025)), float(np.quantile(means, 0.975))
+    per_seed = [np.asarray(a) - np.asarray(b).mean() for a, b in zip(first_per_seed, second_per_seed)]
+    return _center_and_bounds(per_seed, differences)
+
+
+def _resampled_mean(rng: np.random.Generator, episodes_per_seed: list[np.ndarray], picked) -> float:
+    """The mean over the `picked` seeds (repeats allowed) of each one's mean over its resampled episodes."""
+    return float(
+        np.mean([rng.choice(episodes_per_seed[i], len(episodes_per_seed[i])).mean() for i in picked])
+    )
+
+
+def _center_and_bounds(episodes_per_seed: list[np.ndarray], resampled: np.ndarray):
+    center = float(np.mean([np.mean(e) for e in episodes_per_seed]))
+    return center, float(np.quantile(resampled, 0.025)), float(np.quantile(resampled, 0.975))
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:

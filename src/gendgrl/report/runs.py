@@ -719,13 +719,15 @@ def require_complete(completeness: Completeness, limit: int = 30) -> None:
     )
 
 
-def copy_run_files(source: Path, target: Path, record: dict[str, Any], names: tuple[str, ...]) -> None:
+def copy_run_files(source: Path, target: Path, record: dict[str, Any] | None, names: tuple[str, ...]) -> None:
     """Commit a run's small files: `names` copied from `source` into `target` (each replaced in one rename)
-    beside a `run.json` of what a report reads from the run's config, so it is rebuilt from the copy."""
+    beside a `run.json` of what a report reads from the run's config, so it is rebuilt from the copy (no
+    run.json when `record` is None: the report reads all it needs from the copied files)."""
     if target.resolve() == source.resolve():
         return
     target.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(target / "run.json", record)
+    if record is not None:
+        atomic_write_json(target / "run.json", record)
     for name in names:
         if (source / name).is_file():  # whole files only, even with two reports at once
             atomic_write_bytes(target / name, (source / name).read_bytes())
