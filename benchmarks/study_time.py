@@ -11,6 +11,11 @@ last checkpoint) is counted up to the last event it wrote, so the total is a sli
 uninterrupted study. `--parallel N` divides the total by the number of runs that ran at a time: the wall
 clock of an uninterrupted study on the same machine under the same load.
 
+A run whose results.json has `run_time` (written by gendgrl.train since it records each invocation's start
+in `invocations.json`) is measured by that record alone, so committed copies of a study's results.json
+files, from whatever machines ran them, measure the study: `python -m benchmarks.study_time
+docs/results/mini2/runs`. The time is also given per CPU and precision, as each run recorded them.
+
 `train.log` times are local times: read them in the time zone they were written in (`TZ=...`). A log whose
 times disagree with its TensorBoard files' is refused rather than measured wrong.
 """
@@ -18,6 +23,7 @@ times disagree with its TensorBoard files' is refused rather than measured wrong
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import sys
 from collections import defaultdict
@@ -122,6 +128,21 @@ def run_seconds(run: Path) -> float:
     return total
 
 
+def _results(run: Path) -> dict:
+    try:
+        results = json.loads((run / "results.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return results if isinstance(results, dict) else {}
+
+
+def _precision(results: dict) -> str:
+    precision = results.get("precision")
+    if isinstance(precision, dict):
+        return str(precision.get("resolved", "precision not recorded"))
+    return "precision not recorded"
+
+
 def _cell(rel: Path) -> str:
     """A run's cell: its path above the seed folder (`.../seed0` or `.../seed0/job3`)."""
     parts = rel.parts
@@ -131,6 +152,7 @@ def _cell(rel: Path) -> str:
 
 def measure(sweep: Path) -> dict:
     cells: dict[str, list[float]] = defaultdict(list)
+    machines: dict[str, dict[str, float]] = defaultdict(lambda: {"runs": 0, "run_hours": 0.0})
     unfinished, not_counted = [], []
     runs = {p.parent for p in sweep.rglob("train.log")} | {p.parent for p in sweep.rglob("results.json")}
     for run in sorted(runs):
@@ -138,22 +160,31 @@ def measure(sweep: Path) -> dict:
         if not (run / "results.json").is_file():
             unfinished.append(str(rel))
             continue
-        if not (run / "train.log").is_file():
-            not_counted.append(f"{rel} (no train.log)")
+        results = _results(run)
+        recorded = (results.get("run_time") or {}).get("seconds")
+        if isinstance(recorded, (int, float)):  # what the run measured itself (gendgrl.runs.run_time)
+            seconds = float(recorded)
+        elif not (run / "train.log").is_file():
+            not_counted.append(f"{rel} (no train.log, and its results.json has no run_time)")
             continue
-        try:
-            seconds = run_seconds(run)
-        except TimeZoneError:
-            raise
-        except StudyTimeError as exc:
-            not_counted.append(f"{rel} ({exc})")
-            continue
+        else:
+            try:
+                seconds = run_seconds(run)
+            except TimeZoneError:
+                raise
+            except StudyTimeError as exc:
+                not_counted.append(f"{rel} ({exc})")
+                continue
         cells[_cell(rel)].append(seconds)  # only now: a cell of runs that were not counted is not a cell
+        machine = f"{results.get('cpu', 'CPU not recorded')}; {_precision(results)}"
+        machines[machine]["runs"] += 1
+        machines[machine]["run_hours"] += seconds / 3600
     return {
         "sweep": recorded_path(sweep),
         "cells": {cell: {"runs": len(s), "mean_minutes": sum(s) / len(s) / 60} for cell, s in cells.items()},
         "finished_runs": sum(len(s) for s in cells.values()),
         "run_hours": sum(map(sum, cells.values())) / 3600,
+        "machines": dict(machines),  # the CPU and precision each run recorded: its share of the time
         "unfinished": unfinished,
         "not_counted": not_counted,
     }
@@ -201,6 +232,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {cell} | {c['runs']} | {c['mean_minutes']:.1f} |")
     print(f"\n{out['finished_runs']} finished runs: {out['run_hours']:.2f} h of run time; "
           f"{args.parallel} at a time: {out['wall_hours']:.2f} h of wall clock")  # fmt: skip
+    for machine, m in out["machines"].items():
+        print(f"on {machine}: {m['runs']} runs, {m['run_hours']:.2f} h")
     if out["unfinished"]:
         print(f"not counted, unfinished: {', '.join(out['unfinished'])}")
     if out["not_counted"]:

@@ -24,6 +24,7 @@ import os
 import re
 import shlex
 import shutil
+import time
 import zipfile
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -36,7 +37,9 @@ log = logging.getLogger(__name__)
 # what a previous run left that a fresh run must not mix with its own (TensorBoard appends event files)
 RUN_ARTIFACTS = (
     "results.json", "config_resolved.yaml", "checkpoints", "tensorboard", "store.json", "curve.json",
+    "invocations.json",
 )  # fmt: skip
+INVOCATIONS = "invocations.json"  # when each invocation of the run began (record_invocation)
 STORE_RECORD = "store.json"  # the store a run trains on: a resumed run must train on the same one
 
 
@@ -545,6 +548,41 @@ def _store_in_checkpoints(record: dict) -> Any:
             checkpoint[STORE_IN_CHECKPOINT] = record
 
     return StoreInCheckpoints()
+
+
+def record_invocation(out: Path) -> None:
+    """Add this invocation's start to the run folder's invocations.json: a resumed run's time is the sum of
+    its invocations' (run_time), measured from what the run wrote, on whatever machines it ran."""
+    from gendgrl.utils import atomic_write_json
+
+    path = out / INVOCATIONS
+    try:
+        started = json.loads(path.read_text())["started"] if path.is_file() else []
+    except (OSError, ValueError, KeyError, TypeError):
+        log.warning("%s is unreadable: this run's time counts from this invocation on", path.name)
+        started = []
+    atomic_write_json(path, {"started": [*started, time.time()]})
+
+
+def run_time(out: Path, finished_at: float) -> dict[str, Any]:
+    """The run's time, summed over its invocations: each from its start to the last moment it left a mark
+    (a curve point; the final results at `finished_at` for the last). Work an interrupted invocation did after
+    its last curve point is not counted, nor is an invocation that left none."""
+    try:
+        started = [float(t) for t in json.loads((out / INVOCATIONS).read_text())["started"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        started = []
+    curve = out / "curve.json"
+    try:
+        marks = [float(p["time"]) for p in json.loads(curve.read_text())["points"]] if curve.is_file() else []
+    except (OSError, ValueError, KeyError, TypeError):
+        marks = []
+    marks.append(finished_at)
+    seconds = 0.0
+    for i, start in enumerate(started):
+        stop = started[i + 1] if i + 1 < len(started) else float("inf")
+        seconds += max((t for t in marks if start <= t < stop), default=start) - start
+    return {"invocations": len(started), "started": started, "finished_at": finished_at, "seconds": seconds}
 
 
 def __getattr__(name: str) -> Any:

@@ -7,6 +7,7 @@ gendgrl-train algo=bc dataset=synthetic trainer.max_epochs=2
 from __future__ import annotations
 
 import logging
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -52,6 +53,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     _log(machine.describe())
     datamodule, plan, store_record = _open_data(cfg, algo_cls, out, start.ckpt_path)  # 4. build
     out.mkdir(parents=True, exist_ok=True)
+    runs.record_invocation(out)  # results.json "run_time": the run's time over all its invocations
     atomic_write_bytes(out / "config_resolved.yaml", OmegaConf.to_yaml(cfg, resolve=True).encode())
     hardware.apply_threads(machine.threads)
     if machine.accelerator.resolved == "cpu":  # activations live in host memory: reuse its pages
@@ -197,6 +199,7 @@ def _final_evaluation(
         "splits": splits,
         "generalization_gap": generalization_gap(splits),
         **({"also_evaluated": also} if also is not None else {}),
+        "run_time": runs.run_time(out, time.time()),
     }
 
 
