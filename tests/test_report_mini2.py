@@ -41,7 +41,7 @@ CLEAR = {
 }
 
 
-def write_run(root, dataset, algo, seed, train, test, sd=1.0, one_trajectory=(), game="starpilot"):
+def write_run(root, dataset, algo, seed, train, test, sd=1.0, one_trajectory=(), game="starpilot", also=None):
     """A finished run: `train` and `test` mean returns, episodes spread by `sd` (the same draws for every cell
     of one seed, so equal means give equal intervals); a split in `one_trajectory` replays one episode."""
     results = json.loads(BUDGET_RUN.read_text())
@@ -60,6 +60,14 @@ def write_run(root, dataset, algo, seed, train, test, sd=1.0, one_trajectory=(),
                         "levels_from": "data" if name == "train" else "split", "mean": value,
                         "std": float(np.std(returns)), "normalized_mean": value / 64.0}  # fmt: skip
     results["splits"] = splits
+    if also is not None:  # (rule, train, test) of a second evaluation, or (rule, None, None): the run's own
+        rule, also_train, also_test = also
+        if also_train is None:
+            results["also_evaluated"] = {"action_selection": rule, "same_as_first": True}
+        else:
+            shifted = {name: {**split, "returns": [r - split["mean"] + mean for r in split["returns"]]}
+                       for (name, split), mean in zip(splits.items(), (also_train, also_test))}  # fmt: skip
+            results["also_evaluated"] = {"action_selection": rule, "same_as_first": False, "splits": shifted}
     folder = root / dataset / algo / f"seed{seed}"
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "results.json").write_text(json.dumps(results))
@@ -308,3 +316,45 @@ def test_the_random_baseline_is_played_once_per_level_range_and_cached(tmp_path,
     mini2.main([str(root), "--out", str(out), "--random-episodes", "4"])
     assert (out / "baselines.json").stat().st_mtime_ns == before
     capsys.readouterr()
+
+
+def test_the_one_rule_reading_gives_its_own_verdicts_beside_the_first(tmp_path):
+    # by their own rules imitation is above offline RL; played by one rule (sample), CQL is above BC
+    changes = {}
+    for seed in (0, 1, 2):
+        for (dataset, algo), (train, test) in CLEAR.items():
+            own = algo in ("bc", "bct", "dt") or dataset == SINGLE
+            swapped = (
+                (25.0, 30.0) if (dataset, algo) == (MANY, "cql") else (None, None) if own else (train, test)
+            )
+            changes[(dataset, algo, seed)] = {"also": ("sample", *swapped)}
+    root = write_study(tmp_path / "runs", changes=changes)
+    result = report(root, tmp_path / "out")
+    assert result["findings"]["F1"]["verdict"] == "reproduced"
+    one_rule = result["one_rule"]
+    assert one_rule["action_selection"] == "sample"
+    f1 = by_label(one_rule["findings"]["F1"])
+    assert f1["BC vs CQL"]["verdict"] == "not reproduced" and f1["BC vs BCQ"]["verdict"] == "reproduced"
+    assert one_rule["findings"]["F1"]["verdict"] == "not reproduced"
+    # a run whose own rule is the one rule counts there with its first splits
+    same = {(c["dataset"], c["algo"]): c for c in one_rule["cells"]}[(MANY, "bc")]
+    first = {(c["dataset"], c["algo"]): c for c in result["cells"]}[(MANY, "bc")]
+    assert same["test"]["mean"] == first["test"]["mean"]
+    text = (tmp_path / "out" / "findings.md").read_text()
+    assert "every method: sample" in text and "not reproduced" in text
+
+
+def test_runs_evaluated_once_have_no_one_rule_reading_and_two_rules_are_refused(tmp_path):
+    result = report(write_study(tmp_path / "once"), tmp_path / "out1")
+    assert result["one_rule"] is None
+    mixed = {
+        (MANY, "bc", 0): {"also": ("sample", 20.0, 10.0)},
+        (MANY, "cql", 0): {"also": ("greedy", 9.0, 8.0)},
+    }
+    root = write_study(tmp_path / "mixed", changes=mixed)
+    out = tmp_path / "out2"
+    write_baselines(out)
+    before = sorted(p.name for p in out.iterdir())
+    with pytest.raises(SystemExit) as exit_info:
+        mini2.main([str(root), "--out", str(out)])
+    assert exit_info.value.code == 2 and sorted(p.name for p in out.iterdir()) == before

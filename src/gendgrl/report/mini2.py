@@ -149,6 +149,15 @@ def _check_run(path: Path, results: dict[str, Any]) -> dict[str, Any]:
             split.get("one_trajectory"), bool
         ):
             raise _fail(path, f"splits.{name} lacks distinct_trajectories or one_trajectory")
+    second = one_rule_splits(results)
+    if second is not None:
+        rule, splits = second
+        if not isinstance(splits, dict) or any(
+            not isinstance((splits.get(name) or {}).get("returns"), list)
+            or not isinstance((splits.get(name) or {}).get("one_trajectory"), bool)
+            for name in SPLITS
+        ):
+            raise _fail(path, f"also_evaluated ({rule}) lacks the {' and '.join(SPLITS)} splits' returns")
     return {"dataset": dataset, "algo": algo, "seed": results["seed"], "results": results}
 
 
@@ -264,12 +273,9 @@ def summarize_cell(
     if not group:
         return {**cell, **dict.fromkeys(SPLITS), "gap": None, "learned": None, "precision": [], "cpu": [],
                 "checkpoint_updates": {}}  # fmt: skip
-    episodes = {
-        split: [np.asarray(r["results"]["splits"][split]["returns"], float) for r in group]
-        for split in SPLITS
-    }
+    episodes = {split: [np.asarray(r["splits"][split]["returns"], float) for r in group] for split in SPLITS}
     for split in SPLITS:
-        found = [r["results"]["splits"][split] for r in group]
+        found = [r["splits"][split] for r in group]
         base = random.get(f"{dataset}/{split}")
         normalized = [s["normalized_mean"] for s in found] if group[0]["results"].get("normalization") else []
         cell[split] = {
@@ -297,11 +303,29 @@ def summarize_cell(
     return cell
 
 
-def summarize(runs: list[dict[str, Any]], random: dict[str, Any]) -> dict[tuple[str, str], dict[str, Any]]:
-    """Every planned cell, finished seeds or none."""
+def one_rule_splits(results: dict[str, Any]) -> tuple[str, dict[str, Any]] | None:
+    """The run's final splits under the one rule of `final_eval.also_action_selection` (its first splits
+    when that rule was the run's own), with the rule's name; None for a run evaluated once."""
+    also = results.get("also_evaluated")
+    if not isinstance(also, dict) or "action_selection" not in also:
+        return None
+    return also["action_selection"], results["splits"] if also.get("same_as_first") else also.get("splits")
+
+
+def summarize(
+    runs: list[dict[str, Any]], random: dict[str, Any], one_rule: bool = False
+) -> dict[tuple[str, str], dict[str, Any]]:
+    """Every planned cell, finished seeds or none: by each run's own action rule (its first evaluation), or,
+    `one_rule`, by the rule every method also played (a run evaluated once does not count there)."""
     by_cell: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
-        by_cell[(run["dataset"], run["algo"])].append(run)
+        splits = run["results"]["splits"]
+        if one_rule:
+            second = one_rule_splits(run["results"])
+            if second is None:
+                continue
+            splits = second[1]
+        by_cell[(run["dataset"], run["algo"])].append({**run, "splits": splits})
     return {
         (dataset, algo): summarize_cell(dataset, algo, by_cell[(dataset, algo)], random)
         for dataset, algos in PLANNED.items()
@@ -452,26 +476,42 @@ def findings_markdown(result: dict[str, Any]) -> str:
         "Written by `python -m gendgrl.report.mini2` from the runs' results.json. Intervals: 95%,",
         'two-level bootstrap (seeds, then episodes) of the mean episode return; "A above B": A\'s low end',
         "above B's high end. A degenerate comparison (a run's split was one trajectory) never decides a",
-        "finding.",
+        "finding. The verdicts are by each method's own action rule (the paper's protocol); where the runs",
+        "also played one rule for every method, the same verdicts under that rule follow.",
         "",
-        "| finding | the paper | verdict |",
-        "|---|---|---|",
     ]
-    lines += [f"| {k} | {f['paper']} | **{f['text']}** |" for k, f in result["findings"].items()]
+    one_rule = result.get("one_rule")
+    header = "| finding | the paper | verdict (each method's own rule) |"
+    if one_rule:
+        header += f" verdict (every method: {one_rule['action_selection']}) |"
+    lines += [header, "|---|---|---|" + ("---|" if one_rule else "")]
     for key, f in result["findings"].items():
+        row = f"| {key} | {f['paper']} | **{f['text']}** |"
+        if one_rule:
+            row += f" {one_rule['findings'][key]['text']} |"
+        lines.append(row)
+    lines += _findings_sections(result["findings"], "")
+    if one_rule:
+        rule = one_rule["action_selection"]
+        lines += ["", f"# Under one rule: every method acts by `{rule}`", "",
+                  "The same checkpoints, splits and levels, evaluated a second time "
+                  f"(`final_eval.also_action_selection={rule}`).", ""]  # fmt: skip
+        lines += _findings_sections(one_rule["findings"], f" (every method: {rule})")
+    if result["unfinished"]:
         lines += [
             "",
-            f"## {key}: {f['text']}",
-            "",
-            f"The paper: {f['paper']}.",
-            "",
-            f"Measured: {f['what']}.",
-            "",
+            "Unfinished runs (not used): " + ", ".join(_unfinished_text(u) for u in result["unfinished"]),
         ]
-        lines += [
-            "| comparison | split | want first | first | second | verdict | counts |",
-            "|---|---|---|---|---|---|---|",
-        ]
+    return "\n".join(lines) + "\n"
+
+
+def _findings_sections(found: dict[str, Any], suffix: str) -> list[str]:
+    lines: list[str] = []
+    for key, f in found.items():
+        lines += ["", f"## {key}{suffix}: {f['text']}", "", f"The paper: {f['paper']}.", "",
+                  f"Measured: {f['what']}.", "",
+                  "| comparison | split | want first | first | second | verdict | counts |",
+                  "|---|---|---|---|---|---|---|"]  # fmt: skip
         for c in f["comparisons"]:
             second = _ci(c["b"]) if c["b"] else "0"
             counts = "yes" if c["compare"] in f["headline"] else "listed"
@@ -485,12 +525,7 @@ def findings_markdown(result: dict[str, Any]) -> str:
             lines += [
                 f"| {c['compare']} | {_ci(c['a'])} | {_ci(c['b'])} | {c['relation']} |" for c in f["context"]
             ]
-    if result["unfinished"]:
-        lines += [
-            "",
-            "Unfinished runs (not used): " + ", ".join(_unfinished_text(u) for u in result["unfinished"]),
-        ]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _unfinished_text(run: dict[str, Any]) -> str:
@@ -498,12 +533,21 @@ def _unfinished_text(run: dict[str, Any]) -> str:
 
 
 def cells_markdown(result: dict[str, Any]) -> str:
+    text = _cells_table(result["cells"])
+    if result.get("one_rule"):
+        rule = result["one_rule"]["action_selection"]
+        text += f"\nThe same checkpoints with every method acting by `{rule}`:\n\n"
+        text += _cells_table(result["one_rule"]["cells"])
+    return text
+
+
+def _cells_table(cells: list[dict[str, Any]]) -> str:
     lines = [
         "| dataset | algo | seeds finished | train [95%] | test [95%] | gap [95%] | random train "
         "| random test | learned | min distinct trajectories (train, test) | precision | CPU |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for c in result["cells"]:
+    for c in cells:
         train, test = c["train"] or {}, c["test"] or {}
         distinct = (
             f"{train['distinct_trajectories_min']}, {test['distinct_trajectories_min']}" if train else "—"
@@ -519,12 +563,19 @@ def cells_markdown(result: dict[str, Any]) -> str:
 
 def report(roots: list[Path], out: Path, copy: bool, episodes: int) -> dict[str, Any]:
     runs, unfinished = find_runs(roots)
+    rules = sorted({second[0] for run in runs if (second := one_rule_splits(run["results"])) is not None})
+    if len(rules) > 1:
+        raise Mini2Error(
+            f"the runs' also_evaluated rules differ ({', '.join(rules)}): one study plays one second rule; "
+            "pass runs of one study"
+        )
     cached = cached_baselines(out)  # before anything is written: a damaged cache stops it too
     out.mkdir(parents=True, exist_ok=True)
     if copy:
         copy_runs(runs, out)
     random = random_baselines(runs, out, episodes, cached)
     cells = summarize(runs, random)
+    one_rule_cells = summarize(runs, random, one_rule=True) if rules else None
     result = {
         "study": "mini2",
         "game": GAME,
@@ -535,6 +586,14 @@ def report(roots: list[Path], out: Path, copy: bool, episodes: int) -> dict[str,
         "cells": list(cells.values()),
         "unfinished": unfinished,
         "findings": findings(cells),
+        # the same verdict rules with every method acting by one rule (final_eval.also_action_selection)
+        "one_rule": None
+        if one_rule_cells is None
+        else {
+            "action_selection": rules[0],
+            "cells": list(one_rule_cells.values()),
+            "findings": findings(one_rule_cells),
+        },
     }
     atomic_write_json(out / "findings.json", result)
     atomic_write_bytes(out / "findings.md", findings_markdown(result).encode())
