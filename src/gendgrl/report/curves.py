@@ -16,7 +16,8 @@ The rule, fixed before any curve was seen (docs/results/budget/README.md):
   a two-level bootstrap (seeds, then each seed's episodes), so evaluation noise within a run counts too;
 - the plateau is the curve's mean over the last quarter of its evaluations (at least 2);
 - an algorithm learned if the plateau's interval lies above the random policy's mean return;
-- updates to plateau: the first evaluation whose curve reaches random + 0.9 x (plateau - random);
+- updates to plateau: the first evaluation whose curve reaches random + 0.9 x (plateau - random); the
+  curve's highest point is given beside it (added after the first runs, no rule rests on it);
 - seconds per update: the median over the run's evaluations of (wall time since the previous evaluation
   minus the evaluation's own time) / updates since then, then the median over runs.
 """
@@ -116,8 +117,11 @@ def summarize(runs: list[dict[str, Any]], random_return: float) -> dict[str, Any
         precision = sorted({r["precision"]["resolved"] for r in results}) or sorted(
             {f"{r['precision_requested']} (requested)" for r in group}
         )
+        peak = max(curve, key=lambda c: c["mean"]) if curve else None
         algos[algo] = {
             "seeds": sorted(r["seed"] for r in group),
+            # beside the plateau: a curve that rises and falls has its best well before its last quarter
+            "peak": None if peak is None else {k: peak[k] for k in ("updates", "mean", "low", "high")},
             "finished": len(results),
             "curve": curve,
             "plateau": {"mean": plateau, "low": plateau_low, "high": plateau_high, "evaluations": len(tail)},
@@ -192,15 +196,21 @@ def plot(path: Path, algos: dict[str, Any], lines: dict[str, float | None], titl
 def table(algos: dict[str, Any]) -> str:
     rows = [
         "| algorithm | seeds (finished) | plateau [95% CI] | learned (plateau above random) "
-        "| updates to plateau | s per update | minutes to plateau | precision | CPU |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| updates to plateau | curve's highest point [95% CI] (updates) | s per update | minutes to plateau "
+        "| precision | CPU |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, a in algos.items():
-        p = a["plateau"]
+        p, top = a["plateau"], a.get("peak")
+        peak = (
+            "—"
+            if top is None
+            else f"{top['mean']:.2f} [{top['low']:.2f}, {top['high']:.2f}] ({top['updates']})"
+        )
         rows.append(
             f"| {name} | {len(a['seeds'])} ({a['finished']}) "
             f"| {p['mean']:.2f} [{p['low']:.2f}, {p['high']:.2f}] | {'yes' if a['learned'] else '**no**'} "
-            f"| {a['updates_to_plateau'] or '—'} | {_num(a['seconds_per_update'])} "
+            f"| {a['updates_to_plateau'] or '—'} | {peak} | {_num(a['seconds_per_update'])} "
             f"| {_num(a['minutes_to_plateau'])} | {', '.join(a['precision'])} | {', '.join(a['cpu'])} |"
         )
     return "\n".join(rows) + "\n"
