@@ -25,8 +25,9 @@ REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = sorted(
     p.stem
     for p in (REPO / "conf" / "experiment").glob("*.yaml")
-    # the paper's experiments, not the CPU-scale studies (mini_*; budget, a development setting on one game)
-    if not p.stem.startswith(("webshop", "mini_")) and p.stem != "budget"
+    # the paper's experiments, not the CPU-scale studies (mini_*, mini2_* and their shared _mini2; budget, a
+    # development setting on one game)
+    if not p.stem.startswith(("webshop", "mini_", "mini2_", "_")) and p.stem != "budget"
 )
 
 
