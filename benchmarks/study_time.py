@@ -36,6 +36,9 @@ from gendgrl.utils import atomic_write_json, recorded_path
 
 LOG_TIME = re.compile(r"^\[(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3})\]")
 INVOCATION_START = "[gendgrl.train][INFO] - accelerator "
+# an invocation that finds its run finished stops before it logs its accelerator: its line starts it (and
+# ends the invocation before it), or a later rerun's few seconds would extend the last real one to it
+FINISHED_RUN_FOUND = "results.json exists: the run is complete"
 SEED_FOLDER = re.compile(r"seed-?\d+")
 EVENT_FILE_SLACK_S = 600  # a run's first TensorBoard file is made within minutes of its invocation's start
 RESULTS_SLACK_S = 1800  # results.json is written after the final evaluation, minutes after the last event
@@ -70,7 +73,7 @@ def _log_times(log: Path) -> tuple[list[float], list[float]]:
                 f"{datetime.fromtimestamp(times[-1]):%Y-%m-%d %H:%M:%S}): edited, or its clock was set back"
             )
         times.append(t)
-        if INVOCATION_START in line:
+        if INVOCATION_START in line or FINISHED_RUN_FOUND in line:
             starts.append(t)
     return times, sorted(starts)
 

@@ -345,7 +345,9 @@ def test_the_study_time_sums_each_runs_invocations_and_skips_the_gaps_between_th
     start = ("gendgrl.train", "accelerator cpu (requested auto)")
     done = tmp_path / "starpilot/levels10/bc/seed0"
     log(done, ("10:00:00", *start), ("10:20:00", "lightning", "epoch 1"),  # killed, resumed an hour later
-        ("11:00:00", *start), ("11:04:00", "lightning", "`Trainer.fit` stopped"))  # fmt: skip
+        ("11:00:00", *start), ("11:04:00", "lightning", "`Trainer.fit` stopped"),
+        # a rerun of the sweep hours later finds the run finished: seconds, not the hours since
+        ("15:00:00", "gendgrl.runs", "run/results.json exists: the run is complete"))  # fmt: skip
     (done / "results.json").write_text("{}")
     finished = datetime(2026, 12, 17, 11, 5).timestamp()
     os.utime(done / "results.json", (finished, finished))
