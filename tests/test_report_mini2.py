@@ -7,6 +7,7 @@ datasets, algorithms, seeds and splits); a pre-written baselines.json stands in 
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -65,8 +66,10 @@ def write_run(root, dataset, algo, seed, train, test, sd=1.0, one_trajectory=(),
         if also_train is None:
             results["also_evaluated"] = {"action_selection": rule, "same_as_first": True}
         else:
-            shifted = {name: {**split, "returns": [r - split["mean"] + mean for r in split["returns"]]}
-                       for (name, split), mean in zip(splits.items(), (also_train, also_test))}  # fmt: skip
+            shifted = {
+                name: _shifted(split, mean)
+                for (name, split), mean in zip(splits.items(), (also_train, also_test))
+            }
             results["also_evaluated"] = {"action_selection": rule, "same_as_first": False, "splits": shifted}
     folder = root / dataset / algo / f"seed{seed}"
     folder.mkdir(parents=True, exist_ok=True)
@@ -74,6 +77,13 @@ def write_run(root, dataset, algo, seed, train, test, sd=1.0, one_trajectory=(),
     (folder / "curve.json").write_text(json.dumps({"game": game, "points": []}))
     (folder / "config_resolved.yaml").write_text(f"seed: {seed}\n")  # not copied: results.json says it all
     return folder
+
+
+def _shifted(split, mean):
+    """`split` played again with mean return `mean` (its episodes shifted): a second evaluation's split."""
+    returns = [r - split["mean"] + mean for r in split["returns"]]
+    value = float(np.mean(returns))
+    return {**split, "returns": returns, "mean": value, "return_mean": value, "normalized_mean": value / 64.0}
 
 
 def write_study(root, means=CLEAR, seeds=(0, 1, 2), changes=None):
@@ -264,10 +274,37 @@ def _twice(path):  # the same cell and seed in a second folder
     (path.parent.parent / "seed0-again" / "results.json").write_bytes(path.read_bytes())
 
 
+def _also(change):
+    """A second evaluation (every method sampling) whose splits `change` damages."""
+
+    def damage(path):
+        results = json.loads(path.read_text())
+        splits = {name: _shifted(split, split["mean"] - 1.0) for name, split in results["splits"].items()}
+        change(splits)
+        results["also_evaluated"] = {"action_selection": "sample", "same_as_first": False, "splits": splits}
+        path.write_text(json.dumps(results))
+
+    return damage
+
+
+def _also_rule(path):
+    _also(lambda splits: None)(path)
+    results = json.loads(path.read_text())
+    results["also_evaluated"]["action_selection"] = ["sample"]
+    path.write_text(json.dumps(results))
+
+
 @pytest.mark.parametrize(
     "damage, says",
     [(_damaged, "not valid JSON"), (_other_game, "coinrun"), (_other_dataset, "not one of the study's"),
-     (_no_test, "no test split"), (_twice, "pass a ROOT that holds each run once")],
+     (_no_test, "no test split"), (_twice, "pass a ROOT that holds each run once"),
+     (_also(lambda s: s["test"].update(returns=[math.nan] * EPISODES)), "also_evaluated.splits.test.returns"),
+     (_also(lambda s: s["test"].update(returns=[])), "also_evaluated.splits.test"),
+     (_also(lambda s: s["test"].update(returns=["a"] * EPISODES)), "also_evaluated.splits.test.returns"),
+     (_also(lambda s: s["test"].pop("distinct_trajectories")), "lacks distinct_trajectories"),
+     (_also(lambda s: s["test"].pop("normalized_mean")), "also_evaluated.splits.test has no normalized_mean"),
+     (_also(lambda s: s.pop("test")), "no test split"),
+     (_also_rule, "also_evaluated.action_selection is ['sample']")],
 )  # fmt: skip
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, damage, says):
     root = write_study(tmp_path / "runs", {(MANY, "bc"): (25.0, 20.0)}, seeds=(0,))
@@ -358,3 +395,50 @@ def test_runs_evaluated_once_have_no_one_rule_reading_and_two_rules_are_refused(
     with pytest.raises(SystemExit) as exit_info:
         mini2.main([str(root), "--out", str(out)])
     assert exit_info.value.code == 2 and sorted(p.name for p in out.iterdir()) == before
+
+
+def test_copies_into_a_root_beside_their_runs_are_refused_and_a_rebuild_copies_nothing(tmp_path, capsys):
+    root = write_study(tmp_path / "multirun", {(MANY, "bc"): (25.0, 20.0)}, seeds=(0,))
+    swept = tmp_path / "o"  # ROOT = OUT/runs, holding a sweep's layout rather than the copies'
+    write_run(swept / "runs" / "sweep", MANY, "bc", 0, 25.0, 20.0)
+    for root_, out in ((root, root / "out"), (swept / "runs", swept)):  # and OUT inside ROOT
+        write_baselines(out)
+        before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+        with pytest.raises(SystemExit) as stop:
+            mini2.main([str(root_), "--out", str(out), "--copy-runs"])
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and "pass an --out outside the ROOTs" in err and err.count("\n") == 1
+        assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+    # the committed copies rebuilt with --copy-runs: each run is its own copy, nothing is written beside it
+    first = tmp_path / "first"
+    report(root, first, "--copy-runs")
+    report(first / "runs", first, "--copy-runs")
+    assert len(list((first / "runs").rglob("results.json"))) == 1
+    capsys.readouterr()
+
+
+def test_one_run_named_by_two_roots_is_one_run(tmp_path, monkeypatch, capsys):
+    root = write_study(tmp_path / "runs", {(MANY, "bc"): (25.0, 20.0)}, seeds=(0,))
+    write_baselines(tmp_path / "out")
+    monkeypatch.chdir(tmp_path)
+    mini2.main(["runs", str(root), str(root / MANY), "--out", str(tmp_path / "out")])
+    result = json.loads((tmp_path / "out" / "findings.json").read_text())
+    assert next(c for c in result["cells"] if c["algo"] == "bc")["seeds"] == [0]
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("mean", ["NaN", None, float("inf")])
+def test_a_baselines_json_with_a_mean_that_is_not_a_number_is_refused(tmp_path, capsys, mean):
+    root = write_study(tmp_path / "runs", {(MANY, "bc"): (25.0, 20.0)}, seeds=(0,))
+    out = tmp_path / "out"
+    write_baselines(out)
+    cache = json.loads((out / "baselines.json").read_text())
+    cache["random"][0]["mean"] = mean
+    (out / "baselines.json").write_text(json.dumps(cache))
+    with pytest.raises(SystemExit) as stop:
+        mini2.main([str(root), "--out", str(out), "--copy-runs"])
+    err = capsys.readouterr().err
+    assert (
+        stop.value.code == 2 and "baselines.json is not this tool's baselines" in err and "delete it" in err
+    )
+    assert sorted(p.name for p in out.iterdir()) == ["baselines.json"]

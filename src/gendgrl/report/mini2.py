@@ -38,13 +38,14 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gendgrl.config_schema import ACTION_SELECTION
 from gendgrl.report.aggregate import hierarchical_difference_interval, hierarchical_interval
 
 # the first study's vocabulary (findings.py is that study's tool, kept as it was)
 from gendgrl.report.findings import ALGOS, IMITATION, OFFLINE_RL, PAPER, order
 from gendgrl.report.findings import _combine as combine_verdicts
 from gendgrl.report.findings import _verdict as relation_verdict
-from gendgrl.report.runs import ReportInputError, _read_results, copy_run_files
+from gendgrl.report.runs import ReportInputError, _read_results, check_splits, copy_run_files
 from gendgrl.utils import atomic_write_bytes, atomic_write_json, recorded_path
 
 GAME = "starpilot"
@@ -85,8 +86,8 @@ def find_runs(roots: list[Path]) -> tuple[list[dict[str, Any]], list[dict[str, A
     for root in roots:
         if not root.is_dir():
             raise Mini2Error(f"{root} is not a folder: pass the study's sweep folder or its committed runs")
-        for name in ("results.json", "config_resolved.yaml"):
-            folders |= {p.parent for p in root.rglob(name)}
+        for name in ("results.json", "config_resolved.yaml"):  # resolved: two ROOTs may name one run
+            folders |= {p.parent.resolve() for p in root.rglob(name)}
     if not folders:
         raise Mini2Error(
             f"no run folder (results.json or config_resolved.yaml) under {', '.join(map(str, roots))}: pass "
@@ -136,29 +137,39 @@ def _check_run(path: Path, results: dict[str, Any]) -> dict[str, Any]:
         raise _fail(path, f"{algo!r} on {dataset} is not a cell of the study", other)
     if not isinstance(results.get("seed"), int):
         raise _fail(path, "no seed")
-    for name in SPLITS:
-        split = results["splits"].get(name)
-        if split is None:
-            raise _fail(path, f"no {name} split (the study evaluates {' and '.join(SPLITS)})")
-        levels = split.get("split")
-        if not isinstance(split.get("returns"), list) or not split["returns"]:
-            raise _fail(path, f"splits.{name} has no returns")
-        if not isinstance(levels, dict) or not {"start", "stop", "any_level"} <= set(levels):
-            raise _fail(path, f"splits.{name}.split is {levels!r}, not its level range")
-        if not isinstance(split.get("distinct_trajectories"), int) or not isinstance(
-            split.get("one_trajectory"), bool
-        ):
-            raise _fail(path, f"splits.{name} lacks distinct_trajectories or one_trajectory")
+    _check_study_splits(path, results["splits"], "")
     second = one_rule_splits(results)
     if second is not None:
         rule, splits = second
-        if not isinstance(splits, dict) or any(
-            not isinstance((splits.get(name) or {}).get("returns"), list)
-            or not isinstance((splits.get(name) or {}).get("one_trajectory"), bool)
-            for name in SPLITS
-        ):
-            raise _fail(path, f"also_evaluated ({rule}) lacks the {' and '.join(SPLITS)} splits' returns")
+        if rule not in ACTION_SELECTION:
+            raise _fail(
+                path, f"also_evaluated.action_selection is {rule!r}, not one of {', '.join(ACTION_SELECTION)}"
+            )
+        if not isinstance(splits, dict) or not all(isinstance(v, dict) for v in splits.values()):
+            raise _fail(path, f"also_evaluated ({rule}) has no splits")
+        try:  # the second evaluation's splits are read as the first's: finite returns, means that match
+            check_splits(path, splits, results, "also_evaluated.splits")
+        except ReportInputError as err:
+            raise Mini2Error(str(err)) from None
+        _check_study_splits(path, splits, f"also_evaluated ({rule}) ")
     return {"dataset": dataset, "algo": algo, "seed": results["seed"], "results": results}
+
+
+def _check_study_splits(path: Path, splits: dict[str, Any], where: str) -> None:
+    """What the findings read of each of the study's splits: its returns, level range and trajectory marks."""
+    for name in SPLITS:
+        split = splits.get(name)
+        if split is None:
+            raise _fail(path, f"{where}no {name} split (the study evaluates {' and '.join(SPLITS)})")
+        levels = split.get("split")
+        if not isinstance(split.get("returns"), list) or not split["returns"]:
+            raise _fail(path, f"{where}splits.{name} has no returns")
+        if not isinstance(levels, dict) or not {"start", "stop", "any_level"} <= set(levels):
+            raise _fail(path, f"{where}splits.{name}.split is {levels!r}, not its level range")
+        if not isinstance(split.get("distinct_trajectories"), int) or not isinstance(
+            split.get("one_trajectory"), bool
+        ):
+            raise _fail(path, f"{where}splits.{name} lacks distinct_trajectories or one_trajectory")
 
 
 def _config_cell(folder: Path) -> dict[str, Any]:
@@ -196,10 +207,29 @@ def _check_same_levels(runs: list[dict[str, Any]]) -> None:
                 )
 
 
+def _copy_target(run: dict[str, Any], out: Path) -> Path:
+    return out / "runs" / run["dataset"] / run["algo"] / f"seed{run['seed']}"
+
+
+def check_copy_targets(runs: list[dict[str, Any]], roots: list[Path], out: Path) -> None:
+    """`--copy-runs` copies no run into a ROOT beside itself (OUT inside ROOT, or ROOT = OUT/runs laid out
+    otherwise): the next report would find each such run twice. A run already at its copy's place (a
+    rebuild from OUT/runs) is left as it is."""
+    for run in runs:
+        target = _copy_target(run, out).resolve()
+        if target == run["folder"].resolve():
+            continue
+        root = next((r for r in roots if target.is_relative_to(r.resolve())), None)
+        if root is not None:
+            raise Mini2Error(
+                f"--copy-runs would copy {recorded_path(run['folder'])} to {recorded_path(target)}, inside "
+                f"ROOT {root}, where the next report finds it twice: pass an --out outside the ROOTs"
+            )
+
+
 def copy_runs(runs: list[dict[str, Any]], out: Path) -> None:
     for run in runs:
-        target = out / "runs" / run["dataset"] / run["algo"] / f"seed{run['seed']}"
-        copy_run_files(run["folder"], target, None, RUN_FILES)
+        copy_run_files(run["folder"], _copy_target(run, out), None, RUN_FILES)
 
 
 # ------------------------------------------------------------------------------------------ the baselines
@@ -212,7 +242,11 @@ def cached_baselines(out: Path) -> dict[str, dict[str, Any]]:
         return {}
     try:
         entries = json.loads(path.read_text())["random"]
-        return {json.dumps(e["key"], sort_keys=True): {**e, "mean": float(e["mean"])} for e in entries}
+        found = {json.dumps(e["key"], sort_keys=True): {**e, "mean": float(e["mean"])} for e in entries}
+        for entry in found.values():  # a NaN mean would make every cell "did not learn"
+            if not isinstance(entry["key"], dict) or not math.isfinite(entry["mean"]):
+                raise ValueError(f"an entry {entry['key']!r} with mean {entry['mean']!r}")
+        return found
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise Mini2Error(
             f"{recorded_path(path)} is not this tool's baselines ({type(err).__name__}: {err}): delete it, "
@@ -569,6 +603,8 @@ def report(roots: list[Path], out: Path, copy: bool, episodes: int) -> dict[str,
             f"the runs' also_evaluated rules differ ({', '.join(rules)}): one study plays one second rule; "
             "pass runs of one study"
         )
+    if copy:
+        check_copy_targets(runs, roots, out)
     cached = cached_baselines(out)  # before anything is written: a damaged cache stops it too
     out.mkdir(parents=True, exist_ok=True)
     if copy:

@@ -292,41 +292,7 @@ def _read_results(path: Path) -> dict[str, Any] | None:
             f"{path}: {what} a mapping of split names to their results (a finished run has at least one); "
             f"{fix}"
         )
-    for name, split in splits.items():
-        for key in SPLIT_NUMBERS:
-            if key not in split:
-                raise ReportInputError(f"{path}: splits.{name} has no {key}; {fix}")
-        for key in ("mean", "normalized_mean", "std", "returns"):
-            value = split.get(key, 0.0)
-            if not all(_finite_number(v) for v in (value if isinstance(value, list) else [value])):
-                shown = "a list with NaN/inf or non-numbers" if isinstance(value, list) else repr(value)
-                raise ReportInputError(
-                    f"{path}: splits.{name}.{key} is {shown}; a finished run's returns are finite numbers "
-                    f"(the file was edited or damaged): {fix}"
-                )
-        if split.get("returns") == []:
-            raise ReportInputError(
-                f"{path}: splits.{name}.returns is empty beside a mean of {split['mean']!r}: a mean of no "
-                f"episodes (the file was edited or damaged); {fix}"
-            )
-        returns = split.get("returns")
-        if isinstance(returns, list) and returns:
-            _check_mean_of_returns(path, name, split["mean"], returns, results)
-            if "episodes" in split and split["episodes"] != len(returns):
-                raise ReportInputError(
-                    f"{path}: splits.{name}.episodes is {split['episodes']!r} beside {len(returns)} returns "
-                    f"(the file was edited or damaged); {fix}"
-                )
-            raw = split.get("return_mean")  # the episode returns' own mean (Procgen and WebShop alike)
-            if raw is not None and not (
-                _finite_number(raw) and math.isclose(raw, math.fsum(returns) / len(returns), abs_tol=1e-6)
-            ):
-                raise ReportInputError(
-                    f"{path}: splits.{name}.return_mean is {raw!r}, but its {len(returns)} returns' mean is "
-                    f"{math.fsum(returns) / len(returns):.6g} (the file was edited or damaged); {fix}"
-                )
-        if split.get("std", 0.0) < 0:
-            raise ReportInputError(f"{path}: splits.{name}.std is {split['std']!r}, below 0; {fix}")
+    check_splits(path, splits, results)
     seed = results.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ReportInputError(f"{path}: seed is {seed!r}, not an integer; {fix}")
@@ -336,6 +302,47 @@ def _read_results(path: Path) -> dict[str, Any] | None:
     if results.get("algo") is not None and not isinstance(results["algo"], str):
         raise ReportInputError(f"{path}: algo is {results['algo']!r}, not an algorithm's name; {fix}")
     return results
+
+
+def check_splits(path: Path, splits: dict[str, Any], results: dict[str, Any], where: str = "splits") -> None:
+    """The checks of `_read_results` on each split of `splits` (a mapping of split names to mappings), its
+    messages naming `where`.<split>: also for a second evaluation's splits (`also_evaluated.splits`)."""
+    fix = _FIX
+    for name, split in splits.items():
+        for key in SPLIT_NUMBERS:
+            if key not in split:
+                raise ReportInputError(f"{path}: {where}.{name} has no {key}; {fix}")
+        for key in ("mean", "normalized_mean", "std", "returns"):
+            value = split.get(key, 0.0)
+            if not all(_finite_number(v) for v in (value if isinstance(value, list) else [value])):
+                shown = "a list with NaN/inf or non-numbers" if isinstance(value, list) else repr(value)
+                raise ReportInputError(
+                    f"{path}: {where}.{name}.{key} is {shown}; a finished run's returns are finite numbers "
+                    f"(the file was edited or damaged): {fix}"
+                )
+        if split.get("returns") == []:
+            raise ReportInputError(
+                f"{path}: {where}.{name}.returns is empty beside a mean of {split['mean']!r}: a mean of no "
+                f"episodes (the file was edited or damaged); {fix}"
+            )
+        returns = split.get("returns")
+        if isinstance(returns, list) and returns:
+            _check_mean_of_returns(path, f"{where}.{name}", split["mean"], returns, results)
+            if "episodes" in split and split["episodes"] != len(returns):
+                raise ReportInputError(
+                    f"{path}: {where}.{name}.episodes is {split['episodes']!r} beside {len(returns)} returns "
+                    f"(the file was edited or damaged); {fix}"
+                )
+            raw = split.get("return_mean")  # the episode returns' own mean (Procgen and WebShop alike)
+            if raw is not None and not (
+                _finite_number(raw) and math.isclose(raw, math.fsum(returns) / len(returns), abs_tol=1e-6)
+            ):
+                raise ReportInputError(
+                    f"{path}: {where}.{name}.return_mean is {raw!r}, but its {len(returns)} returns' mean is "
+                    f"{math.fsum(returns) / len(returns):.6g} (the file was edited or damaged); {fix}"
+                )
+        if split.get("std", 0.0) < 0:
+            raise ReportInputError(f"{path}: {where}.{name}.std is {split['std']!r}, below 0; {fix}")
 
 
 def _check_mean_of_returns(path: Path, name: str, mean: float, returns: list, results: dict) -> None:
@@ -348,7 +355,7 @@ def _check_mean_of_returns(path: Path, name: str, mean: float, returns: list, re
     if not math.isclose(mean, expected, rel_tol=1e-6, abs_tol=1e-6):
         scale = " x 10 (WebShop's score is 100 x the mean reward)" if webshop else ""
         raise ReportInputError(
-            f"{path}: splits.{name}.mean is {mean!r}, but the mean of its {len(returns)} returns is "
+            f"{path}: {name}.mean is {mean!r}, but the mean of its {len(returns)} returns is "
             f"{expected:.6g}{scale}: the file was edited or damaged; {_FIX}"
         )
 
