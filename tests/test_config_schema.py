@@ -48,6 +48,10 @@ TRAIN_CASES = [
         ["algo.module.action_selection=gredy"],
         r"algo.module.action_selection='gredy': must be one of greedy, sample",
     ),
+    (
+        ["final_eval.also_action_selection=auto"],
+        r"final_eval.also_action_selection='auto': must be one of greedy, sample, epsilon_greedy",
+    ),
     (["algo=cql", "algo.module.gamma=1.5"], r"algo.module.gamma=1.5: must be a finite number in \[0, 1\]"),
     (["algo=iql", "algo.module.gamma=-1"], r"algo.module.gamma=-1: must be a finite number in \[0, 1\]"),
     (["algo.module.epsilon=5"], r"algo.module.epsilon=5: must be a finite number in \[0, 1\]"),
@@ -436,6 +440,22 @@ def test_every_number_and_flag_of_the_training_config_has_a_rule(overrides):
 def test_webshop_and_trainer_values_are_in_the_table(override, message):
     with pytest.raises(ConfigError, match=message):
         check_values(_sweep_config("paths.output_dir=unused", "env=webshop", override))
+
+
+def test_a_second_action_rule_on_webshop_is_refused_before_training():
+    # WebShop's final evaluation has no second one: the key would be silently ignored
+    from gendgrl.config_checks import validate
+
+    cfg = _sweep_config(
+        "paths.output_dir=unused",
+        "env=webshop",
+        "dataset=webshop_mini",
+        "final_eval.also_action_selection=sample",
+    )
+    with pytest.raises(
+        ConfigError, match=r"final_eval.also_action_selection=sample: .*Procgen.*leave it null"
+    ):
+        validate(cfg)
 
 
 def test_the_synthetic_keys_are_the_generators_parameters():

@@ -137,6 +137,27 @@ def test_a_second_rule_that_is_the_runs_own_is_not_played_twice(tmp_path):
     assert results["also_evaluated"] == {"action_selection": "sample", "same_as_first": True}
 
 
+def test_the_modules_own_rule_is_restored_when_the_second_evaluation_fails(monkeypatch):
+    from types import SimpleNamespace
+
+    from gendgrl import train as train_module
+
+    seen = []
+
+    def interrupted(module, *args, **kwargs):
+        seen.append(module.action_selection)
+        raise KeyboardInterrupt  # e.g. a stop signal during the second evaluation
+
+    monkeypatch.setattr(train_module, "evaluate_splits", interrupted)
+    cfg = OmegaConf.create(
+        {"final_eval": {"also_action_selection": "sample", "splits": ["test"], "episodes": 2}}
+    )
+    module = SimpleNamespace(action_selection="greedy")
+    with pytest.raises(KeyboardInterrupt):
+        train_module._also_evaluated(cfg, module, {"action_selection": "greedy"}, None)
+    assert seen == ["sample"] and module.action_selection == "greedy"
+
+
 def test_data_that_misses_the_train_split_is_refused_before_training(tmp_path):
     cfg = tiny_config(
         tmp_path, "dataset.synthetic.levels={start:7,stop:8}", "env.splits.train={start:0,stop:5}"

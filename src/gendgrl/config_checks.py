@@ -5,7 +5,8 @@ and no file, before anything is loaded or written. A bad value is a `ConfigError
 
 * the value table (gendgrl.config_schema: every value's type and range, the level splits);
 * what needs the classes: the algorithm supports the env, the dataset is the env's, `dataset.batch_kind` is
-  the algorithm's, `final_eval.splits` are defined, WebShop's `env.search`/`env.tagger`;
+  the algorithm's, `final_eval.splits` are defined, WebShop's `env.search`/`env.tagger` (and no
+  `final_eval.also_action_selection`: Procgen's only);
 * what a run config cannot be: an experiment of another command, a variant with its base's name, unknown
   preemption signals;
 * `algo.webshop_module.encoder_layers`: no more than the encoder has;
@@ -64,6 +65,13 @@ def validate(cfg: DictConfig) -> type:
             check_env(cfg.env)
         except WebShopConfigError as err:
             raise ConfigError(str(err)) from err
+        also = OmegaConf.select(cfg, "final_eval.also_action_selection")
+        if also is not None:  # WebShop's final evaluation is played once: the key would be silently ignored
+            raise ConfigError(
+                f"final_eval.also_action_selection={also}: a second final evaluation by one rule is for "
+                "Procgen runs only (WebShop's is played once, by algo.webshop_module.action_selection); "
+                "leave it null"
+            )
     algo_cls = get_class(module_config(cfg)._target_)
     if cfg.env.name not in algo_cls.supported_envs:
         raise ConfigError(
