@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 from collections import defaultdict
@@ -136,6 +137,15 @@ def _results(run: Path) -> dict:
     return results if isinstance(results, dict) else {}
 
 
+def _duration(seconds: object) -> bool:
+    return (
+        isinstance(seconds, int | float)
+        and not isinstance(seconds, bool)
+        and math.isfinite(seconds)
+        and seconds >= 0
+    )
+
+
 def _precision(results: dict) -> str:
     precision = results.get("precision")
     if isinstance(precision, dict):
@@ -161,9 +171,16 @@ def measure(sweep: Path) -> dict:
             unfinished.append(str(rel))
             continue
         results = _results(run)
-        recorded = (results.get("run_time") or {}).get("seconds")
-        if isinstance(recorded, (int, float)):  # what the run measured itself (gendgrl.runs.run_time)
+        record = results.get("run_time")
+        recorded = record.get("seconds") if isinstance(record, dict) else None
+        if _duration(recorded):  # what the run measured itself (gendgrl.runs.run_time)
             seconds = float(recorded)
+        elif "run_time" in results:  # edited or damaged: no time is better than a wrong one
+            shown = (
+                f"run_time.seconds is {recorded!r}" if isinstance(record, dict) else f"run_time is {record!r}"
+            )
+            not_counted.append(f"{rel} ({shown}, not a duration in seconds)")
+            continue
         elif not (run / "train.log").is_file():
             not_counted.append(f"{rel} (no train.log, and its results.json has no run_time)")
             continue

@@ -40,3 +40,40 @@ def test_a_run_records_its_time_and_the_study_time_reads_it_without_logs(tmp_pat
     assert measured["run_hours"] == pytest.approx(record["seconds"] / 3600)
     (machine,) = measured["machines"]
     assert results["precision"]["resolved"] in machine and measured["machines"][machine]["runs"] == 1
+
+
+@pytest.mark.parametrize(
+    "damaged",
+    ['{"started": 5}', '{"started": null}', '{"started": "abc"}', '{"started": [1, "x"]}', "[1, 2]",
+     '{"started": [NaN]}', "{trunc"],
+)  # fmt: skip
+def test_a_damaged_invocations_json_does_not_stop_the_run_and_the_time_counts_from_now(tmp_path, damaged):
+    (tmp_path / INVOCATIONS).write_text(damaged)
+    record_invocation(tmp_path)
+    (started,) = json.loads((tmp_path / INVOCATIONS).read_text())["started"]
+    record = run_time(tmp_path, finished_at=started + 30.0)
+    assert record["invocations"] == 1 and record["seconds"] == pytest.approx(30.0)
+
+
+def _committed(root, name, results):
+    folder = root / name / "seed0"
+    folder.mkdir(parents=True)
+    (folder / "results.json").write_text(results if isinstance(results, str) else json.dumps(results))
+
+
+def test_the_study_time_counts_only_run_times_that_are_durations(tmp_path, capsys):
+    good = {"run_time": {"seconds": 3600.0}, "cpu": "CPU A", "precision": {"resolved": "32-true"}}
+    _committed(tmp_path, "good", good)
+    for name, record in (("negative", {"seconds": -5.0}), ("nan", {"seconds": float("nan")}),
+                           ("text", {"seconds": "3600"}), ("flag", {"seconds": True}), ("listed", [3600]),
+                           ("number", 3600)):  # fmt: skip
+        _committed(tmp_path, name, {"run_time": record})
+    _committed(tmp_path, "not_a_dict", "[1, 2, 3]")
+    out = tmp_path / "time.json"
+    study_time([str(tmp_path), "--parallel", "1", "--json", str(out)])
+    measured = json.loads(out.read_text())
+    assert measured["finished_runs"] == 1 and measured["run_hours"] == pytest.approx(1.0)
+    assert measured["machines"] == {"CPU A; 32-true": {"runs": 1, "run_hours": 1.0}}
+    assert len(measured["not_counted"]) == 7
+    assert any("run_time.seconds is -5.0" in n for n in measured["not_counted"])
+    capsys.readouterr()

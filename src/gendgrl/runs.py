@@ -20,6 +20,7 @@ import fcntl
 import hashlib
 import json
 import logging
+import math
 import os
 import re
 import shlex
@@ -556,22 +557,30 @@ def record_invocation(out: Path) -> None:
     from gendgrl.utils import atomic_write_json
 
     path = out / INVOCATIONS
-    try:
-        started = json.loads(path.read_text())["started"] if path.is_file() else []
-    except (OSError, ValueError, KeyError, TypeError):
+    started = _invocation_starts(path) if path.is_file() else []
+    if started is None:  # damaged or edited: a run is never stopped by its time record
         log.warning("%s is unreadable: this run's time counts from this invocation on", path.name)
         started = []
     atomic_write_json(path, {"started": [*started, time.time()]})
+
+
+def _invocation_starts(path: Path) -> list[float] | None:
+    """invocations.json's starts, or None when it is not a list of finite times."""
+    try:
+        started = json.loads(path.read_text())["started"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    finite = isinstance(started, list) and all(
+        isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t) for t in started
+    )
+    return [float(t) for t in started] if finite else None
 
 
 def run_time(out: Path, finished_at: float) -> dict[str, Any]:
     """The run's time, summed over its invocations: each from its start to the last moment it left a mark
     (a curve point; the final results at `finished_at` for the last). Work an interrupted invocation did after
     its last curve point is not counted, nor is an invocation that left none."""
-    try:
-        started = [float(t) for t in json.loads((out / INVOCATIONS).read_text())["started"]]
-    except (OSError, ValueError, KeyError, TypeError):
-        started = []
+    started = _invocation_starts(out / INVOCATIONS) or []
     curve = out / "curve.json"
     try:
         marks = [float(p["time"]) for p in json.loads(curve.read_text())["points"]] if curve.is_file() else []
