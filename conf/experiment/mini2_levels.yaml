@@ -3,7 +3,7 @@
 # transitions from levels [0, 10), and on 40,000 from the same 10 levels; 3 seeds = 12 runs. Their
 # many-level point (levels [0, 200)) is part 1's.
 #   python train.py -m experiment=mini2_levels hydra/launcher=local
-#   python train.py experiment=mini2_levels mini_condition=mini2_levels10_40k algo=bc seed=0   # one cell
+#   python train.py -m experiment=mini2_levels mini_condition=mini2_levels10_40k algo=bc seed=0 hydra/launcher=local   # one cell
 defaults:
   - _mini2
   - override /mini_condition: mini2_levels10
