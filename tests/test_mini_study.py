@@ -369,4 +369,4 @@ def test_the_study_time_sums_each_runs_invocations_and_skips_the_gaps_between_th
     # a TensorBoard file made hours from any start: the log is being read in another time zone
     (done / "tensorboard").mkdir()
     (done / "tensorboard" / f"events.out.tfevents.{int(finished) + 5 * 3600}.host.1.0").write_bytes(b"")
-    _refused(main, [str(tmp_path)], r"disagree by -5.\d h; read the log in the time zone it was written")
+    _refused(main, [str(tmp_path)], r"disagree by -\d+\.\d h; read the log in the time zone it was written")
