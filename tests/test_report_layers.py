@@ -18,6 +18,7 @@ LATE_IMPORTS_ALLOWED = {
     ("curves", "gendgrl.envs"),
     ("curves", "gendgrl.online.ppo"),
     ("webshop_study", "gendgrl.envs"),
+    ("mini2", "gendgrl.envs"),
 }
 
 

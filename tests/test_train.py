@@ -239,7 +239,7 @@ def test_every_paper_experiment_composes_with_consistent_splits(tmp_path, experi
     if resolved["env"]["name"] == "webshop":  # named goal splits (gendgrl.envs.webshop.factory.goal_splits)
         names = [train_split["name"], val_split["name"], test_split["name"]]
         assert names == ["train_eval", "validation", "test"]
-    elif experiment.startswith("single_level"):
+    elif experiment.startswith("single_level") or experiment == "mini2_single_level":
         level = resolved["dataset"]["selection"]["levels"][0]
         assert train_split["start"] == val_split["start"] == test_split["start"] == level
     else:

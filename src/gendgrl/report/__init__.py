@@ -29,7 +29,9 @@ of the module (LAYERS; tests/test_report_layers.py checks both):
 5. WebShop: `webshop` (its runs' rows, tables and figures);
 6. the report: `__init__` (build_report, gendgrl-report);
 7. commands: `__main__`, and the readers of what the report and the runs wrote: `findings`,
-   `quickstart_runs`, `curves`, `webshop_study`.
+   `quickstart_runs`, `curves`, `webshop_study`;
+8. the second mini-study: `mini2`, its findings from its run folders, in the vocabulary of the first
+   study's findings.py.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ LAYERS = (
     ("webshop",),
     ("__init__",),
     ("__main__", "findings", "quickstart_runs", "curves", "webshop_study"),
+    ("mini2",),
 )
 _HELP = __doc__[: __doc__.index("\n\nThe package, in layers")]  # --help: the command, not the layers
 DUPLICATE_RULES = ("first", "newest")
